@@ -1,0 +1,21 @@
+# GVAC defaults that meet the tracking and gust bounds of the tests (README: "Presets").
+delta: {delta0: 1.0, beta: 0.5, delta_min: 0.02}
+defaults:
+  omega_n: 100.0         # ω_n·dt = 0.4 at 250 Hz; the filter is discretised exactly
+  eta: 1.0
+  l1: 0.5
+  l2: 0.5
+  c: 0.5
+  r: 0.5
+  theta_max: 1.0
+  eps_max: 1.0
+  # Type I function gain on a static floor: G = min(10 + 300·|ρ|², 20) [1/s]
+  gain: {type: I, p1: 300.0, p2: 2.0, k0: 10.0, gmax: 20.0}
+altitude:
+  alpha_limit: 2.0        # climb rate [m/s]
+roll:
+  alpha_limit: 3.8        # ≈ PX4 MC_ROLLRATE_MAX 220°/s
+pitch:
+  alpha_limit: 3.8
+yaw:
+  alpha_limit: 3.5        # ≈ PX4 MC_YAWRATE_MAX 200°/s

@@ -1,0 +1,192 @@
+"""YAML configuration: vehicle, controller presets and scenarios → frozen dataclasses.
+
+Every key is a dataclass field declared once with its unit and range; the loader rejects
+unknown keys, wrong types and out-of-range values with one line naming the file, the key
+and the reason (``ConfigError``), and builds nothing in that case.
+
+A name (``paper``) resolves to ``config/<kind>/<name>.yaml``; anything with a path
+separator or a ``.yaml``/``.yml`` suffix is read as a path.
+
+Controller files may hold a ``defaults`` channel mapping merged under each of
+``altitude``, ``roll``, ``pitch``, ``yaw``; inside a channel, ``gain`` is merged under each
+of ``gain_v1``, ``gain_zeta1``, ``gain_v2``, ``gain_zeta2``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from pathlib import Path
+
+import yaml
+
+from sitl_plant.environment import DisturbanceParams, NoiseParams
+from sitl_plant.params import VehicleParams
+
+from .params import ControllerParams, param
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+KINDS = ("vehicle", "controller", "scenario")
+CHANNEL_KEYS = ("altitude", "roll", "pitch", "yaw")
+GAIN_KEYS = ("gain_v1", "gain_zeta1", "gain_v2", "gain_zeta2")
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message names file, key and reason."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceParams:
+    """Z_d constant; φ_d, θ_d, ψ_d = offset + amplitude·sin(2πt/period) (the article's form)."""
+    altitude_m: float = param(0.7, "m", 0.0, 1000.0)
+    attitude_amplitude_rad: tuple[float, float, float] = param((0.5, 0.5, 0.5), "rad", 0.0, 1.2)
+    attitude_period_s: float = param(5.0, "s", 0.0, None, lo_open=True)
+    attitude_offset_rad: tuple[float, float, float] = param((0.0, 0.0, 0.0), "rad", -3.2, 3.2)
+
+
+@dataclasses.dataclass(frozen=True)
+class MismatchParams:
+    """The true plant against what the controller is told: plant = nominal × scale."""
+    mass_scale: float = param(1.0, "", 0.1, 10.0)
+    inertia_scale: tuple[float, float, float] = param((1.0, 1.0, 1.0), "", 0.1, 10.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioParams:
+    duration_s: float = param(30.0, "s", 0.0, 3600.0, lo_open=True)
+    settle_after_s: float = param(10.0, "s", 0.0)
+    seed: int = param(0, "", 0)
+    physics_rate_hz: float = param(1000.0, "Hz", 10.0, 100000.0)
+    control_rate_hz: float = param(250.0, "Hz", 1.0, 10000.0)
+    latency_s: float = param(0.0, "s", 0.0, 1.0, doc="delay from state sample to setpoint applied")
+    gust_margin_s: float = param(1.0, "s", 0.0, doc="time after a gust still counted as disturbed")
+    reference: ReferenceParams = param(None, default_factory=ReferenceParams)
+    disturbances: tuple[DisturbanceParams, ...] = param((), doc="list of disturbances")
+    noise: NoiseParams = param(None, default_factory=NoiseParams)
+    mismatch: MismatchParams = param(None, default_factory=MismatchParams)
+
+
+ROOT_TYPES = {"vehicle": VehicleParams, "controller": ControllerParams, "scenario": ScenarioParams}
+
+
+def resolve(kind: str, name_or_path: str | Path) -> Path:
+    s = str(name_or_path)
+    if "/" in s or s.endswith((".yaml", ".yml")):
+        return Path(s)
+    return CONFIG_DIR / kind / f"{s}.yaml"
+
+
+def load(kind: str, name_or_path: str | Path):
+    """Load a vehicle, controller or scenario by preset name or path."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}")
+    path = resolve(kind, name_or_path)
+    if not path.is_file():
+        avail = sorted(p.stem for p in (CONFIG_DIR / kind).glob("*.yaml"))
+        raise ConfigError(f"{path}: no such {kind} file (presets: {', '.join(avail) or 'none'})")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML: {str(e).splitlines()[0]}") from None
+    return build(kind, data, str(path))
+
+
+def build(kind: str, data, source: str = "<dict>"):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level: expected a mapping, got {type(data).__name__}")
+    if kind == "controller":
+        data = _merge_controller(data, source)
+    return _build(ROOT_TYPES[kind], data, source, "")
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _merge_controller(data: dict, source: str) -> dict:
+    data = dict(data)
+    defaults = data.pop("defaults", {}) or {}
+    if not isinstance(defaults, dict):
+        raise ConfigError(f"{source}: defaults: expected a mapping")
+    for ch in CHANNEL_KEYS:
+        over = data.get(ch, {}) or {}
+        if not isinstance(over, dict):
+            raise ConfigError(f"{source}: {ch}: expected a mapping, got {type(over).__name__}")
+        merged = _merge(defaults, over)
+        gain = merged.pop("gain", None)
+        if gain is not None:
+            if not isinstance(gain, dict):
+                raise ConfigError(f"{source}: {ch}.gain: expected a mapping")
+            for g in GAIN_KEYS:
+                merged[g] = _merge(gain, merged.get(g, {}) or {})
+        data[ch] = merged
+    return data
+
+
+def _fail(source: str, key: str, reason: str):
+    raise ConfigError(f"{source}: {key or 'top level'}: {reason}")
+
+
+def _build(cls, data: dict, source: str, prefix: str):
+    if not isinstance(data, dict):
+        _fail(source, prefix, f"expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        path = f"{prefix}.{key}" if prefix else str(key)
+        if key not in fields:
+            _fail(source, path, f"unknown key (allowed: {', '.join(fields)})")
+        kwargs[key] = _value(hints[key], value, fields[key].metadata, source, path)
+    try:
+        return cls(**kwargs)
+    except (ValueError, TypeError) as e:
+        _fail(source, prefix, str(e))
+
+
+def _number(value, md, source, path, integer=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(source, path, f"expected a number, got {value!r}")
+    if integer and not isinstance(value, int):
+        _fail(source, path, f"expected an integer, got {value!r}")
+    if math.isnan(value):
+        _fail(source, path, "NaN is not allowed")
+    lo, hi = md.get("min"), md.get("max")
+    unit = f" {md['unit']}" if md.get("unit") else ""
+    if lo is not None and (value < lo or (md.get("min_open") and value == lo)):
+        op = ">" if md.get("min_open") else ">="
+        _fail(source, path, f"must be {op} {lo}{unit}, got {value}")
+    if hi is not None and value > hi:
+        _fail(source, path, f"must be <= {hi}{unit}, got {value}")
+    return int(value) if integer else float(value)
+
+
+def _value(tp, value, md, source, path):
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, source, path)
+    if tp is bool:
+        if not isinstance(value, bool):
+            _fail(source, path, f"expected true or false, got {value!r}")
+        return value
+    if tp is float:
+        return _number(value, md, source, path)
+    if tp is int:
+        return _number(value, md, source, path, integer=True)
+    if tp is str:
+        if not isinstance(value, str):
+            _fail(source, path, f"expected a string, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            _fail(source, path, f"expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_value(args[0], v, md, source, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            _fail(source, path, f"expected a list of {len(args)} values, got {len(value)}")
+        return tuple(_value(a, v, md, source, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    raise TypeError(f"unsupported field type {tp!r} at {path}")  # a bug in a params class

@@ -1,0 +1,109 @@
+"""The quadrotor controller: four channels of the law composed (altitude, roll, pitch, yaw).
+
+Pure: state and reference in, command and status out. No I/O, no clock: time comes from
+the state's timestamp.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mavlink_bridge import frames
+from mavlink_bridge.types import VehicleState
+
+from .channel import Channel, ChannelStatus
+from .law import delta_schedule
+from .params import ControllerParams, VehicleModel
+
+CHANNELS = ("z", "roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Altitude Z (up) [m] and ZYX Euler angles [rad], with their rates."""
+    altitude_m: float
+    altitude_rate_mps: float
+    euler_rad: tuple[float, float, float]
+    euler_rate_radps: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Command:
+    """Collective thrust [N] and body torques FRD [N·m], plus the attitude virtual controls
+    as body rates FRD [rad/s] (the setpoint of the rates output path)."""
+    time_s: float
+    thrust_n: float
+    torque_frd_nm: tuple[float, float, float]
+    rates_frd_radps: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    time_s: float          # controller time (since the first update) [s]
+    delta: float
+    channels: tuple[ChannelStatus, ChannelStatus, ChannelStatus, ChannelStatus]
+
+    @property
+    def saturated(self) -> bool:
+        return any(c.saturated for c in self.channels)
+
+
+class QuadrotorController:
+    """GVAC on the SPEC §1 channel model.
+
+    b_1 = cosφcosθ/m (guarded at ``max_tilt_rad``), b_2..4 = 1/J, k_1 = −g; Euler rates from
+    the body rates by the ZYX kinematics; yaw error wrapped to (−π, π]. Thrust is limited to
+    [thrust_min, thrust_max] and torques to ±torque_max of the vehicle model.
+    """
+
+    def __init__(self, params: ControllerParams, model: VehicleModel):
+        self.params = params
+        self.model = model
+        self.channels = (Channel(params.altitude), Channel(params.roll), Channel(params.pitch),
+                         Channel(params.yaw, wrap=True))
+        self._cos_min = math.cos(params.max_tilt_rad)
+        self.reset()
+
+    def reset(self) -> None:
+        for c in self.channels:
+            c.reset()
+        self._t0: float | None = None
+        self._t_prev: float | None = None
+
+    def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
+        p, m = self.params, self.model
+        if self._t0 is None:
+            self._t0 = state.time_s
+            dt = p.nominal_dt_s
+        else:
+            dt = state.time_s - self._t_prev
+            if not dt > 0.0:      # repeated or out-of-order stamp: no integration
+                dt = 0.0
+            elif dt > p.dt_max_s:
+                dt = p.dt_max_s
+        self._t_prev = state.time_s
+        t = state.time_s - self._t0
+        delta = delta_schedule(p.delta, t)
+
+        roll, pitch, yaw = frames.quat_to_euler(state.q_ned_frd)
+        rates = frames.body_to_euler_rates(roll, pitch, state.omega_frd_radps)
+        alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
+        cc = max(math.cos(roll) * math.cos(pitch), self._cos_min)
+        ch_z, ch_r, ch_p, ch_y = self.channels
+        tq = m.torque_max_nm
+        sz = ch_z.update(alt, alt_rate, ref.altitude_m, ref.altitude_rate_mps, cc / m.mass_kg,
+                         -m.gravity_mps2, delta, dt, m.thrust_min_n, m.thrust_max_n)
+        e, ed = ref.euler_rad, ref.euler_rate_radps
+        j = m.inertia_kgm2
+        sr = ch_r.update(roll, rates[0], e[0], ed[0], 1.0 / j[0], 0.0, delta, dt, -tq[0], tq[0])
+        sp = ch_p.update(pitch, rates[1], e[1], ed[1], 1.0 / j[1], 0.0, delta, dt, -tq[1], tq[1])
+        sy = ch_y.update(yaw, rates[2], e[2], ed[2], 1.0 / j[2], 0.0, delta, dt, -tq[2], tq[2])
+        body_rates = frames.euler_rates_to_body(roll, pitch, (
+            self._limited_alpha(ch_r, sr), self._limited_alpha(ch_p, sp), self._limited_alpha(ch_y, sy)))
+        cmd = Command(state.time_s, sz.u_sat, (sr.u_sat, sp.u_sat, sy.u_sat), body_rates)
+        return cmd, ControllerStatus(t, delta, (sz, sr, sp, sy))
+
+    @staticmethod
+    def _limited_alpha(ch: Channel, s: ChannelStatus) -> float:
+        lim = ch.p.alpha_limit
+        return min(max(s.alpha, -lim), lim)

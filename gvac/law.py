@@ -1,0 +1,92 @@
+"""Building blocks of the law (SPEC §2): smooth sign, command filter, fuzzy basis, δ(t)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+from .params import DeltaParams, FuzzyParams
+
+
+def smooth_sign(a: float, delta: float) -> float:
+    """s_δ(a) = a / √(a² + δ²); |s_δ| ≤ 1, and s_δ(0) = 0 (also for δ = 0)."""
+    d = math.sqrt(a * a + delta * delta)
+    return a / d if d > 0.0 else 0.0
+
+
+def delta_schedule(p: DeltaParams, t: float) -> float:
+    """δ(t) = max(δ0·e^(−βt), δ_min)."""
+    return max(p.delta0 * math.exp(-p.beta * t), p.delta_min)
+
+
+class CommandFilter:
+    """q̇1 = ω q2, q̇2 = −2ηω q2 − ω(q1 − α); x_c = q1, ẋ_c = ω q2.
+
+    Discretised exactly for an α held over the step (zero-order hold): the filter is
+    linear, so its step is a 2×2 transition matrix, cached per dt. The input α is
+    magnitude-limited (Farrell's command filter); the compensation signals absorb
+    x_c − α, limit included.
+    """
+
+    __slots__ = ("omega", "eta", "limit", "q1", "q2", "_cache")
+
+    def __init__(self, omega_n: float, eta: float, limit: float = math.inf):
+        self.omega, self.eta, self.limit = omega_n, eta, limit
+        self.q1 = 0.0
+        self.q2 = 0.0
+        self._cache: dict[float, tuple] = {}
+
+    def reset(self, x_c: float = 0.0) -> None:
+        self.q1, self.q2 = x_c, 0.0
+
+    @property
+    def x_c(self) -> float:
+        return self.q1
+
+    @property
+    def x_c_dot(self) -> float:
+        return self.omega * self.q2
+
+    def _matrices(self, dt: float) -> tuple:
+        key = round(dt, 9)
+        m = self._cache.get(key)
+        if m is None:
+            w, e = self.omega, self.eta
+            a = np.array([[0.0, w, 0.0], [-w, -2.0 * e * w, w], [0.0, 0.0, 0.0]]) * dt
+            ph = expm(a)
+            m = (ph[0, 0], ph[0, 1], ph[0, 2], ph[1, 0], ph[1, 1], ph[1, 2])
+            if len(self._cache) > 64:
+                self._cache.clear()
+            self._cache[key] = m
+        return m
+
+    def step(self, alpha: float, dt: float) -> None:
+        lim = self.limit
+        a = lim if alpha > lim else (-lim if alpha < -lim else alpha)
+        f00, f01, g0, f10, f11, g1 = self._matrices(dt)
+        q1, q2 = self.q1, self.q2
+        self.q1 = f00 * q1 + f01 * q2 + g0 * a
+        self.q2 = f10 * q1 + f11 * q2 + g1 * a
+
+
+class FuzzyBasis:
+    """‖S(X)‖² of a normalised Gaussian basis with product inference (SPEC §2).
+
+    Rule l has membership exp(−(X_j − c_l)²/w²) on every input X_j; its strength is the
+    product over inputs; S_l = strength_l / Σ strength. Computed with the exponents shifted
+    by their minimum, so it never divides by an underflowed zero.
+    """
+
+    __slots__ = ("centers", "inv_w2")
+
+    def __init__(self, p: FuzzyParams):
+        self.centers = tuple(p.centers)
+        self.inv_w2 = 1.0 / (p.width * p.width)
+
+    def norm2(self, x1: float, x2: float) -> float:
+        e = [((x1 - c) ** 2 + (x2 - c) ** 2) * self.inv_w2 for c in self.centers]
+        m = min(e)
+        s = [math.exp(m - ei) for ei in e]
+        tot = sum(s)
+        return sum(si * si for si in s) / (tot * tot)

@@ -1,0 +1,83 @@
+"""Tracking metrics and the log file, shared by the in-process and the MAVLink runs."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .controller import CHANNELS
+
+# log columns, in order; errors in m (z) and rad (angles), true state (not the noisy one)
+LOG_COLUMNS = (
+    ["t"]
+    + [f"ref_{c}" for c in CHANNELS]
+    + [f"state_{c}" for c in CHANNELS]
+    + [f"err_{c}" for c in CHANNELS]
+    + ["cmd_thrust_n", "cmd_tx_nm", "cmd_ty_nm", "cmd_tz_nm"]
+    + ["cmd_p_radps", "cmd_q_radps", "cmd_r_radps"]
+    + [f"{k}_{c}" for c in CHANNELS for k in ("v1", "v2", "zeta1", "zeta2", "theta_hat", "eps_hat")]
+    + ["delta", "saturated"]
+)
+
+
+def log_row(t, ref, true_state, cmd, status) -> list[float]:
+    """One log row from the control step at time t [s] (true state for the errors)."""
+    from mavlink_bridge import frames
+
+    r, p, y = frames.quat_to_euler(true_state.q_ned_frd)
+    alt = -true_state.p_ned_m[2]
+    refs = (ref.altitude_m, *ref.euler_rad)
+    states = (alt, r, p, y)
+    errs = (alt - refs[0], r - refs[1], p - refs[2], frames.wrap_pi(y - refs[3]))
+    row = [t, *refs, *states, *errs, cmd.thrust_n, *cmd.torque_frd_nm, *cmd.rates_frd_radps]
+    for c in status.channels:
+        row += [c.v1, c.v2, c.zeta1, c.zeta2, c.theta_hat, c.eps_hat]
+    row += [status.delta, 1.0 if status.saturated else 0.0]
+    return row
+
+
+def _rmse(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(e * e))) if e.size else math.nan
+
+
+def compute_metrics(log: np.ndarray, *, duration_s: float, settle_after_s: float) -> dict:
+    """Per-channel RMSE over the run, max |error| for t ≥ settle, RMSE of the middle and
+    last thirds of the run; peak commanded thrust and torque; saturated fraction."""
+    col = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    t = log[:, col["t"]]
+    third = duration_s / 3.0
+    mid = (t >= third) & (t < 2.0 * third)
+    last = t >= 2.0 * third
+    settled = t >= settle_after_s
+    channels = {}
+    for c in CHANNELS:
+        e = log[:, col[f"err_{c}"]]
+        channels[c] = {
+            "rmse": _rmse(e),
+            "max_abs_after_settle": float(np.max(np.abs(e[settled]))) if settled.any() else math.nan,
+            "rmse_middle_third": _rmse(e[mid]),
+            "rmse_last_third": _rmse(e[last]),
+        }
+    tq = log[:, [col["cmd_tx_nm"], col["cmd_ty_nm"], col["cmd_tz_nm"]]]
+    return {
+        "channels": channels,
+        "control": {
+            "thrust_max_N": float(np.max(log[:, col["cmd_thrust_n"]])),
+            "torque_max_Nm": float(np.max(np.abs(tq))),
+            "saturated_fraction": float(np.mean(log[:, col["saturated"]])),
+        },
+    }
+
+
+def write_log_csv(path: Path, log: np.ndarray) -> None:
+    np.savetxt(path, log, delimiter=",", header=",".join(LOG_COLUMNS), comments="", fmt="%.9g")
+
+
+def read_log_csv(path: Path) -> np.ndarray:
+    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+def write_json(path: Path, obj: dict) -> None:
+    path.write_text(json.dumps(obj, indent=2, allow_nan=True) + "\n")

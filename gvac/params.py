@@ -1,0 +1,103 @@
+"""Controller parameters, each declared once with unit and range (read by ``gvac.config``)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
+INF = math.inf
+
+
+def param(default, unit: str = "", lo: float | None = None, hi: float | None = None,
+          doc: str = "", lo_open: bool = False, default_factory=None):
+    """A dataclass field carrying its unit and valid range [lo, hi] (lo exclusive if lo_open)."""
+    md = {"unit": unit, "min": lo, "max": hi, "doc": doc, "min_open": lo_open}
+    if default_factory is not None:
+        return field(default_factory=default_factory, metadata=md)
+    return field(default=default, metadata=md)
+
+
+@dataclass(frozen=True)
+class GainParams:
+    """Function gain G(ρ) = min(k0 + p1·B(|ρ|)^p2, gmax), B by type (SPEC §3, Table 1).
+
+    Units: G multiplies an error to give its rate, so it is in 1/s; p1 in 1/s per B^p2.
+    """
+    type: str = param("I", doc="Table 1 type: " + ", ".join(GAIN_TYPES))
+    p1: float = param(0.0, "1/s", 0.0, doc="gain of the varying part (0: static gain)")
+    p2: float = param(2.0, "", 0.0, doc="power of B", lo_open=True)
+    k0: float = param(0.0, "1/s", 0.0, doc="static floor (the article has 0)")
+    lam: float = param(2.0, "", 1.0, doc="λ of types III, IV, V", lo_open=True)
+    Pi: float = param(1.0, "", 0.0, doc="Π of type VI", lo_open=True)
+    gmax: float = param(INF, "1/s", 0.0, doc="cap (inf: the article's form)", lo_open=True)
+
+    def __post_init__(self):
+        if self.type not in GAIN_TYPES:
+            raise ValueError(f"type must be one of {', '.join(GAIN_TYPES)}, got {self.type!r}")
+
+
+@dataclass(frozen=True)
+class FuzzyParams:
+    """Gaussian memberships exp(−(X_j − c_l)²/width²), rule l on every input X_j of (x1, x2)."""
+    centers: tuple[float, ...] = param((-1.0, -0.5, 0.0, 0.5, 1.0), "channel units",
+                                       doc="membership centres, one rule each")
+    width: float = param(0.5, "channel units", 0.0, lo_open=True)
+
+    def __post_init__(self):
+        if len(self.centers) < 1:
+            raise ValueError("centers needs at least one value")
+
+
+@dataclass(frozen=True)
+class ChannelParams:
+    """One channel of the law (SPEC §2). Units: x1 in m or rad, x2 and α in m/s or rad/s."""
+    gain_v1: GainParams = param(None, default_factory=GainParams)
+    gain_zeta1: GainParams = param(None, default_factory=GainParams)
+    gain_v2: GainParams = param(None, default_factory=GainParams)
+    gain_zeta2: GainParams = param(None, default_factory=GainParams)
+    l1: float = param(0.5, "x2 units", 0.0, doc="compensation gain, step 1", lo_open=True)
+    l2: float = param(0.5, "x2 units/s", 0.0, doc="compensation gain, step 2", lo_open=True)
+    omega_n: float = param(40.0, "rad/s", 0.0, doc="command-filter bandwidth", lo_open=True)
+    eta: float = param(1.0, "", 0.0, doc="command-filter damping", lo_open=True)
+    alpha_limit: float = param(INF, "x2 units", 0.0, lo_open=True,
+                               doc="magnitude limit of α entering the command filter")
+    c: float = param(0.5, "", 0.0, doc="adaptation rate of Θ̂")
+    r: float = param(0.5, "", 0.0, doc="adaptation rate of ε̂")
+    theta_max: float = param(5.0, "x2 units/s", 0.0, doc="projection bound of Θ̂")
+    eps_max: float = param(5.0, "x2 units/s", 0.0, doc="projection bound of ε̂")
+    saturation_compensation: bool = param(
+        True, doc="feed b·(u_sat − u) into ζ̇2 (Farrell's command-filtered backstepping)")
+    fuzzy: FuzzyParams = param(None, default_factory=FuzzyParams)
+
+
+@dataclass(frozen=True)
+class DeltaParams:
+    """δ(t) = max(δ0·e^(−βt), δ_min) (SPEC §5; δ_min = 0 is the article's exact law)."""
+    delta0: float = param(1.0, "", 0.0, lo_open=True)
+    beta: float = param(0.5, "1/s", 0.0)
+    delta_min: float = param(0.02, "", 0.0)
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    altitude: ChannelParams = param(None, default_factory=ChannelParams)
+    roll: ChannelParams = param(None, default_factory=ChannelParams)
+    pitch: ChannelParams = param(None, default_factory=ChannelParams)
+    yaw: ChannelParams = param(None, default_factory=ChannelParams)
+    delta: DeltaParams = param(None, default_factory=DeltaParams)
+    max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True,
+                                doc="b_1 = cosφcosθ/m is evaluated at no more than this tilt")
+    dt_max_s: float = param(0.05, "s", 0.0, lo_open=True,
+                            doc="longest step integrated at once (a longer gap is clamped)")
+    nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True, doc="step of the first update")
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """What the controller is told about the vehicle (it may differ from the plant)."""
+    mass_kg: float
+    inertia_kgm2: tuple[float, float, float]
+    gravity_mps2: float
+    thrust_max_n: float
+    torque_max_nm: tuple[float, float, float]
+    thrust_min_n: float = 0.0

@@ -1,0 +1,92 @@
+"""In-process simulation: plant and controller in one loop at their own rates.
+
+Step order at each physics step k (t = k·dt): if a control sample falls on k, the sensors
+measure, the controller computes a command from that sample and the reference at t, and the
+command is queued for t + latency; queued commands due by t are applied to the mixer; the
+plant steps. Errors in the log are taken from the true state.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl_plant.params import VehicleParams
+from sitl_plant.plant import Plant
+
+from .config import ScenarioParams
+from .controller import QuadrotorController
+from .metrics import compute_metrics, log_row
+from .params import ControllerParams
+from .scenario import reference_at, vehicle_model
+
+
+@dataclass
+class SimResult:
+    log: np.ndarray
+    metrics: dict
+    gust_windows: list
+
+
+def steps_per_control(physics_rate_hz: float, control_rate_hz: float) -> int:
+    ratio = physics_rate_hz / control_rate_hz
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9:
+        raise ValueError(f"physics rate {physics_rate_hz} Hz must be a whole multiple of the "
+                         f"control rate {control_rate_hz} Hz")
+    return n
+
+
+def make_plant(vehicle: VehicleParams, scenario: ScenarioParams, physics_rate_hz: float) -> Plant:
+    mm = scenario.mismatch
+    true_vehicle = vehicle.scaled(mm.mass_scale, mm.inertia_scale)
+    return Plant(true_vehicle, dt=1.0 / physics_rate_hz, disturbances=scenario.disturbances,
+                 noise=scenario.noise, seed=scenario.seed)
+
+
+def simulate(vehicle: VehicleParams, controller: ControllerParams, scenario: ScenarioParams, *,
+             physics_rate_hz: float | None = None, control_rate_hz: float | None = None,
+             progress: bool = False, names: tuple[str, str] = ("", "")) -> SimResult:
+    phys_hz = physics_rate_hz or scenario.physics_rate_hz
+    ctrl_hz = control_rate_hz or scenario.control_rate_hz
+    ratio = steps_per_control(phys_hz, ctrl_hz)
+    plant = make_plant(vehicle, scenario, phys_hz)
+    ctrl = QuadrotorController(controller, vehicle_model(vehicle))
+    n_steps = int(round(scenario.duration_s * phys_hz))
+    dt = 1.0 / phys_hz
+    latency = scenario.latency_s
+    pending: deque = deque()
+    rows = []
+    bar = None
+    if progress and scenario.duration_s >= 5.0:
+        from tqdm import tqdm
+        bar = tqdm(total=round(scenario.duration_s), unit="sim s", desc=f"sim {names[0]}", leave=False)
+    wall0 = time.perf_counter()
+    steps_per_s = int(round(phys_hz))
+    for k in range(n_steps):
+        t = k * dt
+        if k % ratio == 0:
+            meas = plant.measure()
+            ref = reference_at(scenario.reference, t)
+            cmd, status = ctrl.update(meas, ref)
+            rows.append(log_row(t, ref, plant.true_state(), cmd, status))
+            pending.append((t + latency - 0.5 * dt, cmd))
+        while pending and pending[0][0] <= t:
+            cmd = pending.popleft()[1]
+            plant.command_wrench(cmd.thrust_n, cmd.torque_frd_nm)
+        plant.step()
+        if bar is not None and (k + 1) % steps_per_s == 0:
+            bar.update(1)
+    wall = time.perf_counter() - wall0
+    if bar is not None:
+        bar.close()
+    log = np.asarray(rows, dtype=float)
+    m = compute_metrics(log, duration_s=scenario.duration_s, settle_after_s=scenario.settle_after_s)
+    metrics = {"scenario": names[1], "controller": names[0], "sim_time_s": scenario.duration_s,
+               "wall_time_s": wall, "real_time_factor": scenario.duration_s / wall if wall > 0 else math.inf,
+               "settle_after_s": scenario.settle_after_s, "physics_rate_hz": phys_hz,
+               "control_rate_hz": ctrl_hz, **m}
+    return SimResult(log, metrics, plant.disturbances.gust_windows())

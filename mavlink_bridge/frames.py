@@ -1,0 +1,143 @@
+"""Frame and unit conversions: the one place where they live.
+
+Internal convention (SPEC §7): SI units, world frame NED, body frame FRD,
+scalar-first unit quaternions ``q_ned_frd = (w, x, y, z)`` that rotate FRD
+body vectors into NED, ZYX Euler angles (roll φ, pitch θ, yaw ψ) in rad, and
+the altitude channel Z = −z_NED (up positive).
+
+Pure math on plain floats (tuples), no numpy and no pymavlink: the plant,
+the controller and the wire code all call these, and the hot paths stay fast.
+"""
+from __future__ import annotations
+
+import math
+
+Quat = tuple[float, float, float, float]
+Vec3 = tuple[float, float, float]
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to (−π, π] [rad]."""
+    a = math.fmod(angle_rad + PI, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - PI
+
+
+def quat_normalize(q: Quat) -> Quat:
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0.0 or not math.isfinite(n):
+        raise ValueError(f"quaternion {q!r} cannot be normalised")
+    return (w / n, x / n, y / n, z / n)
+
+
+def quat_multiply(a: Quat, b: Quat) -> Quat:
+    """Hamilton product a ⊗ b (scalar first)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def euler_to_quat(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Quat:
+    """ZYX Euler angles [rad] → q_ned_frd (scalar first)."""
+    cr, sr = math.cos(0.5 * roll_rad), math.sin(0.5 * roll_rad)
+    cp, sp = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
+    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def quat_to_euler(q: Quat) -> Vec3:
+    """q_ned_frd (scalar first) → ZYX Euler angles (roll, pitch, yaw) [rad].
+
+    Pitch is clamped to ±π/2 at the gimbal-lock singularity; yaw in (−π, π].
+    """
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    pitch = math.asin(s)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return (roll, pitch, yaw)
+
+
+def quat_to_rotmat(q: Quat) -> tuple[Vec3, Vec3, Vec3]:
+    """q_ned_frd → R_ned_frd, row-major: v_ned = R · v_frd."""
+    w, x, y, z = q
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    return (
+        (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)),
+        (2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)),
+        (2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)),
+    )
+
+
+def body_to_euler_rates(roll_rad: float, pitch_rad: float, omega_frd_radps: Vec3) -> Vec3:
+    """Body rates (p, q, r) [rad/s] → ZYX Euler rates (φ̇, θ̇, ψ̇) [rad/s].
+
+    [φ̇ θ̇ ψ̇]ᵀ = W(φ, θ) [p q r]ᵀ; singular at θ = ±π/2.
+    """
+    p, q, r = omega_frd_radps
+    sphi, cphi = math.sin(roll_rad), math.cos(roll_rad)
+    cth = math.cos(pitch_rad)
+    tth = math.sin(pitch_rad) / cth
+    return (
+        p + (q * sphi + r * cphi) * tth,
+        q * cphi - r * sphi,
+        (q * sphi + r * cphi) / cth,
+    )
+
+
+def euler_rates_to_body(roll_rad: float, pitch_rad: float, euler_rates_radps: Vec3) -> Vec3:
+    """ZYX Euler rates (φ̇, θ̇, ψ̇) [rad/s] → body rates (p, q, r) [rad/s] (W⁻¹)."""
+    dphi, dth, dpsi = euler_rates_radps
+    sphi, cphi = math.sin(roll_rad), math.cos(roll_rad)
+    sth, cth = math.sin(pitch_rad), math.cos(pitch_rad)
+    return (
+        dphi - sth * dpsi,
+        cphi * dth + sphi * cth * dpsi,
+        -sphi * dth + cphi * cth * dpsi,
+    )
+
+
+def ned_to_altitude(z_ned_m: float, vz_ned_mps: float) -> tuple[float, float]:
+    """NED down position/velocity → altitude Z (up) [m] and climb rate Ż [m/s]."""
+    return (-z_ned_m, -vz_ned_mps)
+
+
+def normalize_thrust(thrust_n: float, thrust_max_n: float) -> float:
+    """Collective thrust [N] → 0..1 of the vehicle's maximum (clipped)."""
+    return min(max(thrust_n / thrust_max_n, 0.0), 1.0)
+
+
+def denormalize_thrust(thrust_norm: float, thrust_max_n: float) -> float:
+    """0..1 collective thrust → [N]."""
+    return thrust_norm * thrust_max_n
+
+
+def normalize_torque(torque_nm: Vec3, torque_max_nm: Vec3) -> Vec3:
+    """Body torques [N·m] → −1..1 of the per-axis maximum (clipped)."""
+    return tuple(min(max(t / m, -1.0), 1.0) for t, m in zip(torque_nm, torque_max_nm))  # type: ignore[return-value]
+
+
+def denormalize_torque(torque_norm: Vec3, torque_max_nm: Vec3) -> Vec3:
+    """−1..1 body torques → [N·m]."""
+    return tuple(t * m for t, m in zip(torque_norm, torque_max_nm))  # type: ignore[return-value]

@@ -1,0 +1,51 @@
+"""Frozen dataclasses for what crosses between plant and controller.
+
+These carry no pymavlink: the plant produces them, the controller consumes
+them, and ``mavlink_bridge.messages`` turns them into MAVLink and back.
+Frames and units are in the field names (NED world, FRD body, SI).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import frames
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """Vehicle state as telemetry reports it, stamped with the time it was sampled."""
+    time_s: float                                   # sample time (sim or boot time) [s]
+    p_ned_m: tuple[float, float, float]
+    v_ned_mps: tuple[float, float, float]
+    q_ned_frd: tuple[float, float, float, float]    # scalar first
+    omega_frd_radps: tuple[float, float, float]
+    landed: bool = False
+
+    @property
+    def euler_rad(self) -> tuple[float, float, float]:
+        return frames.quat_to_euler(self.q_ned_frd)
+
+
+@dataclass(frozen=True)
+class TorqueSetpoint:
+    """Collective thrust [N] and body torques FRD [N·m] (SET_ACTUATOR_CONTROL_TARGET path)."""
+    time_s: float
+    thrust_n: float
+    torque_frd_nm: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RateSetpoint:
+    """Collective thrust [N] and body rates FRD [rad/s] (SET_ATTITUDE_TARGET, type_mask 128)."""
+    time_s: float
+    thrust_n: float
+    omega_frd_radps: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class AttitudeSetpoint:
+    """Collective thrust [N] and attitude q_ned_frd, with yaw-rate feed-forward [rad/s]."""
+    time_s: float
+    thrust_n: float
+    q_ned_frd: tuple[float, float, float, float]
+    yaw_rate_radps: float = 0.0

@@ -1,0 +1,72 @@
+"""Vehicle parameters of the SITL plant, each declared once with unit and range.
+
+The metadata (``unit``, ``min``, ``max``, ``doc``) is read by the YAML loader
+(``gvac.config``), which rejects unknown keys and out-of-range values.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+def param(default, unit: str = "", lo: float | None = None, hi: float | None = None,
+          doc: str = "", lo_open: bool = False):
+    """A dataclass field carrying its unit and valid range [lo, hi] (lo exclusive if lo_open)."""
+    return field(default=default, metadata={"unit": unit, "min": lo, "max": hi,
+                                            "doc": doc, "min_open": lo_open})
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """A quadrotor in X layout, body FRD. Defaults: the article's vehicle (SPEC §4).
+
+    Rotor order and spin follow PX4's quad-x: 1 front-right (CCW), 2 rear-left (CCW),
+    3 front-left (CW), 4 rear-right (CW).
+    """
+    mass_kg: float = param(1.79, "kg", 0.0, None, "vehicle mass", lo_open=True)
+    inertia_kgm2: tuple[float, float, float] = param((0.03, 0.03, 0.04), "kg·m²", 0.0, None,
+                                                     "principal inertia Jx, Jy, Jz", lo_open=True)
+    arm_length_m: float = param(0.2, "m", 0.0, None, "centre to rotor", lo_open=True)
+    gravity_mps2: float = param(9.8, "m/s²", 0.0, None, "gravity (the article's value)", lo_open=True)
+    motor_thrust_max_n: float = param(8.0, "N", 0.0, None, "maximum thrust of one rotor", lo_open=True)
+    motor_thrust_min_n: float = param(0.0, "N", 0.0, None, "minimum thrust of one rotor (idle)")
+    motor_time_constant_s: float = param(0.02, "s", 0.0, 1.0, "first-order motor lag", lo_open=True)
+    yaw_moment_coeff_m: float = param(0.016, "m", 0.0, 1.0, "rotor drag torque per thrust [N·m/N]",
+                                      lo_open=True)
+    drag_linear_nspm: tuple[float, float, float] = param((0.25, 0.25, 0.35), "N/(m/s)", 0.0, None,
+                                                         "linear body drag, FRD axes")
+    drag_quadratic_ns2pm2: tuple[float, float, float] = param((0.05, 0.05, 0.1), "N/(m/s)²", 0.0,
+                                                              None, "quadratic body drag, FRD axes")
+    drag_angular_nmspr: tuple[float, float, float] = param((0.002, 0.002, 0.002), "N·m/(rad/s)",
+                                                           0.0, None, "rotational drag, FRD axes")
+
+    def __post_init__(self):
+        if self.motor_thrust_min_n >= self.motor_thrust_max_n:
+            raise ValueError("motor_thrust_min_n must be below motor_thrust_max_n")
+
+    @property
+    def thrust_max_n(self) -> float:
+        """Maximum collective thrust [N]."""
+        return 4.0 * self.motor_thrust_max_n
+
+    @property
+    def thrust_min_n(self) -> float:
+        return 4.0 * self.motor_thrust_min_n
+
+    @property
+    def torque_max_nm(self) -> tuple[float, float, float]:
+        """Per-axis maximum body torque [N·m] (one side at full, the other at idle)."""
+        a = self.arm_length_m / math.sqrt(2.0)
+        span = self.motor_thrust_max_n - self.motor_thrust_min_n
+        return (2.0 * span * a, 2.0 * span * a, 2.0 * span * self.yaw_moment_coeff_m)
+
+    @property
+    def hover_thrust_fraction(self) -> float:
+        return self.mass_kg * self.gravity_mps2 / self.thrust_max_n
+
+    def scaled(self, mass_scale: float = 1.0,
+               inertia_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> "VehicleParams":
+        """A copy with mass and inertia scaled (parameter-mismatch scenarios)."""
+        from dataclasses import replace
+        return replace(self, mass_kg=self.mass_kg * mass_scale,
+                       inertia_kgm2=tuple(j * s for j, s in zip(self.inertia_kgm2, inertia_scale)))
