@@ -3,9 +3,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from scipy.linalg import expm
-
 from .params import DeltaParams, FuzzyParams
 
 
@@ -13,6 +10,31 @@ def smooth_sign(a: float, delta: float) -> float:
     """s_δ(a) = a / √(a² + δ²); |s_δ| ≤ 1, and s_δ(0) = 0 (also for δ = 0)."""
     d = math.sqrt(a * a + delta * delta)
     return a / d if d > 0.0 else 0.0
+
+
+def expm3(a: list[list[float]]) -> list[list[float]]:
+    """Matrix exponential of a 3×3 matrix: scaling and squaring with a 16-term Taylor series
+    (error far below 1e-15 after scaling the norm under ½). Pure Python, so the law needs no
+    linear-algebra package (scipy.linalg would pull in sockets)."""
+    norm = max(sum(abs(v) for v in row) for row in a)
+    s = 0
+    while norm > 0.5:
+        norm *= 0.5
+        s += 1
+    f = 0.5 ** s
+    m = [[v * f for v in row] for row in a]
+
+    def mul(x, y):
+        return [[sum(x[i][k] * y[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+    result = [[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)]
+    term = [row[:] for row in result]
+    for n in range(1, 17):
+        term = [[v / n for v in row] for row in mul(term, m)]
+        result = [[r + t for r, t in zip(rr, tr)] for rr, tr in zip(result, term)]
+    for _ in range(s):
+        result = mul(result, result)
+    return result
 
 
 def delta_schedule(p: DeltaParams, t: float) -> float:
@@ -53,9 +75,8 @@ class CommandFilter:
         m = self._cache.get(key)
         if m is None:
             w, e = self.omega, self.eta
-            a = np.array([[0.0, w, 0.0], [-w, -2.0 * e * w, w], [0.0, 0.0, 0.0]]) * dt
-            ph = expm(a)
-            m = (ph[0, 0], ph[0, 1], ph[0, 2], ph[1, 0], ph[1, 1], ph[1, 2])
+            ph = expm3([[0.0, w * dt, 0.0], [-w * dt, -2.0 * e * w * dt, w * dt], [0.0, 0.0, 0.0]])
+            m = (ph[0][0], ph[0][1], ph[0][2], ph[1][0], ph[1][1], ph[1][2])
             if len(self._cache) > 64:
                 self._cache.clear()
             self._cache[key] = m

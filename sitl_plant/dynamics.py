@@ -127,3 +127,88 @@ def rk4_step(x: Sequence[float], motors: Sequence[float], motor_cmd: Sequence[fl
     xn[8] /= qn
     xn[9] /= qn
     return xn, m_full
+
+
+def make_stepper(c: RigidBodyConstants):
+    """The same RK4 step as ``rk4_step``, specialised for one vehicle (constants bound as
+    locals, stage states formed inside the derivative): the plant's hot path. A test checks
+    it against ``rk4_step`` built on the reference ``derivative``."""
+    m_inv, g = 1.0 / c.m, c.g
+    jx, jy, jz = c.jx, c.jy, c.jz
+    a, kappa = c.a, c.kappa
+    dl0, dl1, dl2 = c.dl
+    dq0, dq1, dq2 = c.dq
+    da0, da1, da2 = c.da
+    tau_m = c.tau_m
+    exp = math.exp
+    sqrt = math.sqrt
+
+    def deriv(x, k, h, t1, t2, t3, t4, fe0, fe1, fe2, te0, te1, te2):
+        # stage state x + h·k (k may be None for the first stage)
+        if k is None:
+            _, _, _, vn, ve, vd, qw, qx, qy, qz, p, q, r = x
+        else:
+            vn = x[3] + h * k[3]
+            ve = x[4] + h * k[4]
+            vd = x[5] + h * k[5]
+            qw = x[6] + h * k[6]
+            qx = x[7] + h * k[7]
+            qy = x[8] + h * k[8]
+            qz = x[9] + h * k[9]
+            p = x[10] + h * k[10]
+            q = x[11] + h * k[11]
+            r = x[12] + h * k[12]
+        thrust = t1 + t2 + t3 + t4
+        tx = a * (-t1 + t2 + t3 - t4)
+        ty = a * (t1 - t2 + t3 - t4)
+        tz = kappa * (t1 + t2 - t3 - t4)
+        xx, yy, zz = qx * qx, qy * qy, qz * qz
+        xy, xz, yz = qx * qy, qx * qz, qy * qz
+        wx, wy, wz = qw * qx, qw * qy, qw * qz
+        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        ub = r00 * vn + r10 * ve + r20 * vd
+        vb = r01 * vn + r11 * ve + r21 * vd
+        wb = r02 * vn + r12 * ve + r22 * vd
+        fx = -dl0 * ub - dq0 * abs(ub) * ub
+        fy = -dl1 * vb - dq1 * abs(vb) * vb
+        fz = -dl2 * wb - dq2 * abs(wb) * wb - thrust
+        return (vn, ve, vd,
+                (r00 * fx + r01 * fy + r02 * fz + fe0) * m_inv,
+                (r10 * fx + r11 * fy + r12 * fz + fe1) * m_inv,
+                (r20 * fx + r21 * fy + r22 * fz + fe2) * m_inv + g,
+                0.5 * (-qx * p - qy * q - qz * r),
+                0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q - qx * r + qz * p),
+                0.5 * (qw * r + qx * q - qy * p),
+                (tx + te0 - da0 * p - (jz - jy) * q * r) / jx,
+                (ty + te1 - da1 * q - (jx - jz) * p * r) / jy,
+                (tz + te2 - da2 * r - (jy - jx) * p * q) / jz)
+
+    def step(x, motors, motor_cmd, h, f_ext_ned, tau_ext_frd):
+        e_half = exp(-0.5 * h / tau_m)
+        e_full = e_half * e_half
+        m0, m1, m2, m3 = motors
+        c0, c1, c2, c3 = motor_cmd
+        h0, h1, h2_, h3 = (c0 + (m0 - c0) * e_half, c1 + (m1 - c1) * e_half,
+                           c2 + (m2 - c2) * e_half, c3 + (m3 - c3) * e_half)
+        f0, f1, f2, f3 = (c0 + (m0 - c0) * e_full, c1 + (m1 - c1) * e_full,
+                          c2 + (m2 - c2) * e_full, c3 + (m3 - c3) * e_full)
+        fe0, fe1, fe2 = f_ext_ned
+        te0, te1, te2 = tau_ext_frd
+        hh = 0.5 * h
+        k1 = deriv(x, None, 0.0, m0, m1, m2, m3, fe0, fe1, fe2, te0, te1, te2)
+        k2 = deriv(x, k1, hh, h0, h1, h2_, h3, fe0, fe1, fe2, te0, te1, te2)
+        k3 = deriv(x, k2, hh, h0, h1, h2_, h3, fe0, fe1, fe2, te0, te1, te2)
+        k4 = deriv(x, k3, h, f0, f1, f2, f3, fe0, fe1, fe2, te0, te1, te2)
+        h6 = h / 6.0
+        xn = [a0 + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a0, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+        n = sqrt(xn[6] * xn[6] + xn[7] * xn[7] + xn[8] * xn[8] + xn[9] * xn[9])
+        xn[6] /= n
+        xn[7] /= n
+        xn[8] /= n
+        xn[9] /= n
+        return xn, [f0, f1, f2, f3]
+
+    return step

@@ -11,6 +11,7 @@ from mavlink_bridge.types import VehicleState
 
 from .params import param
 
+_ZERO3 = (0.0, 0.0, 0.0)
 DISTURBANCE_KINDS = ("constant", "sinusoid", "step", "turbulence")
 
 
@@ -58,6 +59,8 @@ class Disturbances:
 
     def wrench(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """External force (NED) [N] and torque (FRD) [N·m] at time t [s]."""
+        if not self.items:
+            return _ZERO3, _ZERO3
         f = [0.0, 0.0, 0.0]
         tau = [0.0, 0.0, 0.0]
         k = 0

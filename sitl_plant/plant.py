@@ -13,7 +13,7 @@ import numpy as np
 
 from mavlink_bridge.types import VehicleState
 
-from .dynamics import RigidBodyConstants, rk4_step, rotor_wrench
+from .dynamics import RigidBodyConstants, make_stepper, rotor_wrench
 from .environment import DisturbanceParams, Disturbances, NoiseParams, Sensors
 from .mixer import Mixer
 from .params import VehicleParams
@@ -47,6 +47,7 @@ class Plant:
         self.vehicle = vehicle
         self.dt = dt
         self.c = RigidBodyConstants.from_params(vehicle)
+        self._rk4 = make_stepper(self.c)
         rng = np.random.default_rng(seed)
         # independent streams for disturbances and sensors, so noise on/off does not
         # change the disturbance sequence
@@ -80,7 +81,7 @@ class Plant:
     def step(self) -> None:
         f_ext, tau_ext = self.disturbances.wrench(self.t)
         self.last_wrench_ext = (f_ext, tau_ext)
-        self.x, self.motors = rk4_step(self.x, self.motors, self.motor_cmd, self.dt, f_ext, tau_ext, self.c)
+        self.x, self.motors = self._rk4(self.x, self.motors, self.motor_cmd, self.dt, f_ext, tau_ext)
         x = self.x
         if x[2] >= 0.0:  # at or below the ground plane (NED down positive)
             x[2] = 0.0

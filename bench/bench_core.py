@@ -1,0 +1,77 @@
+"""Benchmark of the core (issue 2 §7): prints measured figures, asserts nothing.
+
+    python bench/bench_core.py
+
+1. `gvac sim` work on the 30 s article scenario at 1 kHz physics / 250 Hz control:
+   wall time and real-time factor (best of 3, one core).
+2. One step of the four-channel controller on logged states: median and p99 [µs].
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+from gvac import config
+from gvac.controller import QuadrotorController
+from gvac.scenario import reference_at, vehicle_model
+from gvac.sim import simulate
+from mavlink_bridge.types import VehicleState
+from sitl_plant.plant import Plant
+
+
+def bench_sim(repeats: int = 3) -> None:
+    v = config.load("vehicle", "default")
+    c = config.load("controller", "tuned")
+    s = config.load("scenario", "paper")
+    walls = []
+    for _ in range(repeats):
+        r = simulate(v, c, s)
+        walls.append(r.metrics["wall_time_s"])
+    best = min(walls)
+    print(f"sim paper/tuned 30 s @ 1 kHz physics, 250 Hz control: wall {best:.3f} s best of "
+          f"{repeats} ({', '.join(f'{w:.3f}' for w in walls)}), real-time factor {30.0 / best:.1f}×")
+
+
+def bench_controller_step(n: int = 5000) -> None:
+    v = config.load("vehicle", "default")
+    p = config.load("controller", "tuned")
+    s = config.load("scenario", "paper")
+    # states from a real closed-loop flight, so every branch sees realistic values
+    plant = Plant(v)
+    ctrl = QuadrotorController(p, vehicle_model(v))
+    states = []
+    for k in range(n * 4):
+        if k % 4 == 0:
+            st = plant.measure()
+            cmd, _ = ctrl.update(st, reference_at(s.reference, st.time_s))
+            plant.command_wrench(cmd.thrust_n, cmd.torque_frd_nm)
+            states.append(st)
+        plant.step()
+    ctrl = QuadrotorController(p, vehicle_model(v))
+    refs = [reference_at(s.reference, st.time_s) for st in states]
+    times = []
+    clock = time.perf_counter_ns
+    for st, ref in zip(states, refs):
+        t0 = clock()
+        ctrl.update(st, ref)
+        times.append((clock() - t0) / 1000.0)
+    times.sort()
+    print(f"controller step (4 channels), {n} steps: median {statistics.median(times):.1f} µs, "
+          f"p99 {times[int(0.99 * len(times))]:.1f} µs")
+
+
+def bench_plant_step(n: int = 30000) -> None:
+    v = config.load("vehicle", "default")
+    plant = Plant(v)
+    plant.command_wrench(20.0, (0.0, 0.0, 0.0))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        plant.step()
+    dt = time.perf_counter() - t0
+    print(f"plant physics step (RK4 + ground + disturbances): {1e6 * dt / n:.1f} µs per step")
+
+
+if __name__ == "__main__":
+    bench_controller_step()
+    bench_plant_step()
+    bench_sim()

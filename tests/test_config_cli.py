@@ -1,0 +1,97 @@
+"""Config loader errors and the CLI's exit status; the law's purity."""
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gvac import config
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize("kind", config.KINDS)
+def test_every_preset_loads(kind):
+    names = sorted(p.stem for p in (config.CONFIG_DIR / kind).glob("*.yaml"))
+    assert names
+    for n in names:
+        config.load(kind, n)
+
+
+@pytest.mark.parametrize("kind,data,match", [
+    ("scenario", {"duration_s": -1}, r"bad\.yaml: duration_s: must be > 0.0 s, got -1"),
+    ("scenario", {"durration_s": 3}, r"bad\.yaml: durration_s: unknown key"),
+    ("scenario", {"reference": {"altitude_m": "high"}}, r"reference\.altitude_m: expected a number"),
+    ("scenario", {"disturbances": [{"kind": "tornado"}]}, r"disturbances\[0\]: kind must be one of"),
+    ("scenario", {"noise": {"rate_radps": float("nan")}}, r"noise\.rate_radps: NaN"),
+    ("vehicle", {"inertia_kgm2": [0.03, 0.03]}, r"inertia_kgm2: expected a list of 3 values, got 2"),
+    ("vehicle", {"mass_kg": 0}, r"mass_kg: must be > 0.0 kg"),
+    ("controller", {"roll": {"gain": {"type": "VII"}}}, r"roll\.gain_v1: type must be one of"),
+    ("controller", {"defaults": {"l1": -0.1}}, r"altitude\.l1: must be > 0.0"),
+    ("controller", {"yaw": {"saturation_compensation": "yes"}}, r"yaw\.saturation_compensation: expected true or false"),
+])
+def test_bad_config_names_file_key_and_reason(tmp_path, kind, data, match):
+    import yaml
+    f = tmp_path / "bad.yaml"
+    f.write_text(yaml.safe_dump(data))
+    with pytest.raises(config.ConfigError, match=match):
+        config.load(kind, f)
+
+
+def test_channel_overrides_merge_over_defaults():
+    p = config.build("controller", {"defaults": {"l1": 0.3, "gain": {"k0": 4.0, "p1": 2.0}},
+                                    "yaw": {"l1": 0.7, "gain_v2": {"p1": 9.0}}})
+    assert p.roll.l1 == 0.3 and p.yaw.l1 == 0.7
+    assert p.yaw.gain_v2.p1 == 9.0 and p.yaw.gain_v2.k0 == 4.0 and p.yaw.gain_v1.p1 == 2.0
+
+
+def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path):
+    bad = tmp_path / "s.yaml"
+    bad.write_text("reference: {altitude_m: -5}\n")
+    r = subprocess.run([sys.executable, "-m", "gvac.cli", "sim", "--scenario", str(bad), "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0
+    assert "s.yaml: reference.altitude_m: must be >= 0.0 m, got -5" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_sim_writes_metrics_log_and_plot(tmp_path):
+    scen = tmp_path / "short.yaml"
+    scen.write_text("duration_s: 3.0\nsettle_after_s: 2.0\n")
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "gvac.cli", "sim", "--scenario", str(scen), "--out",
+                        str(out), "--control-rate", "500"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["control_rate_hz"] == 500 and m["sim_time_s"] == 3.0
+    rows = (out / "log.csv").read_text().splitlines()
+    assert len(rows) == 1 + 1500
+    assert (out / "tracking.png").read_bytes()[:4] == b"\x89PNG"
+
+
+PURE = ("gains", "law", "channel", "controller", "params")
+FORBIDDEN = {"socket", "time", "pymavlink", "asyncio", "datetime", "select", "threading"}
+
+
+@pytest.mark.parametrize("mod", PURE)
+def test_control_law_modules_import_no_io_and_no_clock(mod):
+    tree = ast.parse((ROOT / "gvac" / f"{mod}.py").read_text())
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            names = [node.module]
+        for n in names:
+            assert n.split(".")[0] not in FORBIDDEN, f"gvac/{mod}.py imports {n}"
+
+
+def test_importing_the_controller_loads_no_pymavlink_or_socket():
+    code = ("import sys, gvac.controller; "
+            "print(sorted(m for m in ('pymavlink', 'socket') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.stdout.strip() == "[]", r.stdout + r.stderr

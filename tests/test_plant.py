@@ -1,0 +1,145 @@
+"""The 6-DOF plant: analytic responses, mixer, integrator order, ground, seeded randomness."""
+import math
+
+import numpy as np
+import pytest
+
+from mavlink_bridge import frames
+from sitl_plant.dynamics import RigidBodyConstants, derivative, make_stepper, rk4_step, rotor_wrench
+from sitl_plant.environment import DisturbanceParams, NoiseParams
+from sitl_plant.mixer import Mixer
+from sitl_plant.params import VehicleParams
+from sitl_plant.plant import Plant
+
+V = VehicleParams()
+C = RigidBodyConstants.from_params(V)
+ZERO = (0.0, 0.0, 0.0)
+
+
+def airborne_state(euler=(0.0, 0.0, 0.0), omega=ZERO, v=ZERO):
+    return [0.0, 0.0, -10.0, *v, *frames.euler_to_quat(*euler), *omega]
+
+
+def test_free_fall_accelerates_at_g():
+    d = derivative(airborne_state(), (0.0, 0.0, 0.0, 0.0), ZERO, ZERO, C)
+    assert d[3:6] == pytest.approx([0.0, 0.0, V.gravity_mps2])
+
+
+def test_hover_thrust_balances_gravity_and_torque_gives_tau_over_j():
+    w = (V.mass_kg * V.gravity_mps2, 0.06, -0.03, 0.02)
+    d = derivative(airborne_state(), w, ZERO, ZERO, C)
+    assert d[5] == pytest.approx(0.0, abs=1e-12)
+    assert d[10:13] == pytest.approx([0.06 / 0.03, -0.03 / 0.03, 0.02 / 0.04])
+
+
+def test_gyroscopic_term_and_tilted_thrust():
+    omega = (1.0, 2.0, 0.5)
+    d = derivative(airborne_state(omega=omega), (0.0, 0.0, 0.0, 0.0), ZERO, ZERO, C)
+    jx, jy, jz = V.inertia_kgm2
+    da = V.drag_angular_nmspr
+    p, q, r = omega
+    assert d[10] == pytest.approx((-(jz - jy) * q * r - da[0] * p) / jx)
+    assert d[11] == pytest.approx((-(jx - jz) * p * r - da[1] * q) / jy)
+    # thrust T tilted by roll φ: lateral (east) acceleration −T sin φ / m·(−1) … body −z is up
+    phi, T = 0.3, 20.0
+    d = derivative(airborne_state(euler=(phi, 0.0, 0.0)), (T, 0, 0, 0), ZERO, ZERO, C)
+    assert d[4] == pytest.approx(T * math.sin(phi) / V.mass_kg)      # roll right → accelerate east
+    assert d[5] == pytest.approx(V.gravity_mps2 - T * math.cos(phi) / V.mass_kg)
+
+
+def test_linear_drag_opposes_velocity():
+    v = (2.0, 0.0, 0.0)
+    d = derivative(airborne_state(v=v), (0.0, 0.0, 0.0, 0.0), ZERO, ZERO, C)
+    dl, dq = V.drag_linear_nspm[0], V.drag_quadratic_ns2pm2[0]
+    assert d[3] == pytest.approx(-(dl * 2.0 + dq * 4.0) / V.mass_kg)
+
+
+def test_fast_stepper_equals_rk4_on_the_reference_derivative():
+    step = make_stepper(C)
+    x = airborne_state(euler=(0.4, -0.2, 1.0), omega=(0.3, -0.5, 0.8), v=(1.0, -2.0, 0.5))
+    motors, cmd = [3.0, 5.0, 4.0, 6.0], [7.5, 1.0, 4.0, 2.0]
+    fe, te = (0.3, -0.2, 0.5), (0.01, -0.02, 0.005)
+    a = rk4_step(x, motors, cmd, 1e-3, fe, te, C)
+    b = step(x, motors, cmd, 1e-3, fe, te)
+    assert b[0] == pytest.approx(a[0], rel=1e-13, abs=1e-15)
+    assert b[1] == pytest.approx(a[1], rel=1e-13)
+
+
+def test_rk4_is_fourth_order():
+    # quadratic drag |v|v is not smooth where a body velocity crosses zero: off for this test
+    c = C._replace(dq=(0.0, 0.0, 0.0))
+    x0 = airborne_state(euler=(0.4, -0.2, 1.0), omega=(1.0, -0.5, 0.8), v=(1.0, -2.0, 0.5))
+    motors = cmd = [4.0, 5.0, 4.5, 4.2]
+
+    def run(h, t_end=0.5):
+        x = x0
+        m = motors
+        for _ in range(int(round(t_end / h))):
+            x, m = rk4_step(x, m, cmd, h, ZERO, ZERO, c)
+        return np.array(x)
+
+    ref = run(1e-4)
+    e1 = np.max(np.abs(run(0.01) - ref))
+    e2 = np.max(np.abs(run(0.005) - ref))
+    assert 12.0 < e1 / e2 < 20.0        # 2⁴ = 16
+
+
+def test_motor_lag_is_first_order():
+    p = Plant(V)
+    p.command_rotors([6.0] * 4)
+    for _ in range(int(round(V.motor_time_constant_s / p.dt))):
+        p.step()
+    assert p.motors[0] == pytest.approx(6.0 * (1.0 - math.exp(-1.0)), rel=1e-9)
+
+
+@pytest.mark.parametrize("wrench", [(17.5, (0.1, -0.2, 0.05)), (10.0, (0.0, 0.5, -0.1)), (22.0, (-0.3, 0.3, 0.05))])
+def test_mixer_round_trip_when_not_saturated(wrench):
+    res = Mixer(V).mix(*wrench)
+    assert not res.saturated
+    assert rotor_wrench(C, res.rotor_thrust_n) == pytest.approx((wrench[0], *wrench[1]), abs=1e-12)
+
+
+def test_mixer_gives_up_yaw_first_then_thrust_to_keep_roll_pitch():
+    m = Mixer(V)
+    res = m.mix(30.0, (0.5, 0.0, 0.2))     # near full thrust: no headroom for yaw
+    T, tx, ty, tz = rotor_wrench(C, res.rotor_thrust_n)
+    assert res.saturated
+    assert tx == pytest.approx(0.5) and ty == pytest.approx(0.0, abs=1e-12)
+    assert abs(tz) < 0.2 and T < 30.0
+    assert all(V.motor_thrust_min_n <= t <= V.motor_thrust_max_n for t in res.rotor_thrust_n)
+
+
+def test_plant_rests_on_the_ground_then_takes_off_above_weight():
+    p = Plant(V)
+    p.command_wrench(0.9 * V.mass_kg * V.gravity_mps2, ZERO)
+    for _ in range(500):
+        p.step()
+    assert p.landed and p.x[2] == 0.0 and p.x[5] == 0.0
+    p.command_wrench(1.2 * V.mass_kg * V.gravity_mps2, ZERO)
+    for _ in range(500):
+        p.step()
+    assert not p.landed and p.x[2] < -0.01
+
+
+def test_disturbances_are_seeded_and_turbulence_has_its_sigma():
+    turb = DisturbanceParams(kind="turbulence", force_ned_n=(0.5, 0.5, 0.5), torque_frd_nm=(0.01, 0.01, 0.01),
+                             correlation_time_s=0.05)
+    a, b = Plant(V, disturbances=(turb,), seed=3), Plant(V, disturbances=(turb,), seed=3)
+    fa = np.array([a.disturbances.wrench(k * 1e-3)[0] for k in range(20000)])
+    fb = np.array([b.disturbances.wrench(k * 1e-3)[0] for k in range(20000)])
+    assert np.array_equal(fa, fb)
+    assert np.std(fa[:, 0]) == pytest.approx(0.5, rel=0.15)
+    step = DisturbanceParams(kind="step", start_s=1.0, duration_s=0.5, torque_frd_nm=(0.1, 0, 0))
+    p = Plant(V, disturbances=(step,))
+    assert p.disturbances.wrench(0.99)[1][0] == 0.0 and p.disturbances.wrench(1.2)[1][0] == 0.1
+    assert p.disturbances.gust_windows() == [(1.0, 1.5)]
+
+
+def test_sensor_noise_is_seeded_and_has_its_sigma():
+    n = NoiseParams(rate_radps=0.01, position_m=0.002)
+    a, b = Plant(V, noise=n, seed=5), Plant(V, noise=n, seed=5)
+    sa = [a.measure().omega_frd_radps[0] for _ in range(5000)]
+    sb = [b.measure().omega_frd_radps[0] for _ in range(5000)]
+    assert sa == sb
+    assert np.std(sa) == pytest.approx(0.01, rel=0.1)
+    assert Plant(V).measure().omega_frd_radps == ZERO
