@@ -67,6 +67,101 @@ def cmd_sim(args) -> int:
     return 0
 
 
+def _hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ConfigError(f"command line: {text!r}: expected [HOST:]PORT")
+    return (host or default_host, int(port))
+
+
+def _signing_key(path):
+    if path is None:
+        return None
+    from mavlink_bridge.link import LinkError, load_signing_key
+    try:
+        return load_signing_key(path)
+    except LinkError as e:
+        raise ConfigError(f"command line: {e}") from None
+
+
+def cmd_sitl(args) -> int:
+    import signal
+
+    from sitl_plant.server import SitlOptions, SitlServer
+
+    from . import config
+    from .sim import make_plant
+
+    _positive("--physics-rate", args.physics_rate)
+    vehicle = config.load("vehicle", args.vehicle)
+    scen = config.load("scenario", args.scenario)
+    plant = make_plant(vehicle, scen, args.physics_rate or scen.physics_rate_hz)
+    plant.disturbance_t0 = float("inf")       # the scenario's clock starts at the first arming
+    gcs = None if args.gcs == "off" else _hostport(args.gcs)
+    opts = SitlOptions(offboard_remote=_hostport(args.offboard), offboard_local_port=args.offboard_local_port,
+                       gcs_remote=gcs, gcs_local_port=args.gcs_local_port, lockstep=args.lockstep,
+                       loss_timeout_s=args.loss_timeout, signing_key=_signing_key(args.signing_key),
+                       stats_out=Path(args.stats_out) if args.stats_out else None,
+                       max_sim_time_s=args.max_time, verbose=args.verbose)
+    try:
+        server = SitlServer(plant, opts)
+    except OSError as e:
+        raise ConfigError(f"command line: cannot open the SITL's ports: {e.strerror or e}") from None
+
+    def stop(signum, frame):
+        server.stop = True
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    server.run()
+    return 0
+
+
+def cmd_offboard(args) -> int:
+    from mavlink_bridge.link import LinkError
+
+    from . import config
+    from .metrics import write_json, write_log_csv
+    from .offboard import OffboardError, OffboardNode, OffboardOptions
+    from .plot import plot_tracking
+
+    _positive("--control-rate", args.control_rate)
+    vehicle = config.load("vehicle", args.vehicle)
+    ctrl = config.load("controller", args.controller)
+    scen = config.load("scenario", args.scenario)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    opts = OffboardOptions(connect=args.connect, output=args.output,
+                           signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog")
+    try:
+        node = OffboardNode(vehicle, ctrl, scen, opts, args.control_rate or scen.control_rate_hz)
+    except (LinkError, ValueError) as e:
+        raise ConfigError(f"command line: {e}") from None
+    try:
+        res = node.run()
+    except OffboardError as e:
+        print(f"gvac offboard: error: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        print("gvac offboard: interrupted; stopped commanding", file=sys.stderr)
+        return 130
+    finally:
+        node.close()
+    metrics = {"scenario": str(args.scenario), "controller": str(args.controller),
+               "output": args.output, **res.metrics}
+    write_json(out / "metrics.json", metrics)
+    write_log_csv(out / "log.csv", res.log)
+    plot_tracking(res.log, out / "tracking.png",
+                  f"gvac offboard ({args.output}): scenario {args.scenario}, controller {args.controller}")
+    print_summary(metrics, out)
+    print(f"MAVLink telemetry log: {out}/flight.tlog")
+    return 0
+
+
+def cmd_fly(args) -> int:
+    from .fly import fly
+    return fly(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gvac", description="Gain-varying adaptive asymptotic "
                                  "tracking control for quadrotors: simulation and MAVLink tooling.")
@@ -76,6 +171,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/sim", help="output folder (default: out/sim)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sim)
+
+    p = sub.add_parser("sitl", help="run the SITL plant as a PX4-like MAVLink vehicle (until stopped)")
+    p.add_argument("--scenario", default="paper", help="disturbances, noise, mismatch and seed of this scenario")
+    p.add_argument("--vehicle", default="default")
+    p.add_argument("--physics-rate", type=float, default=None, metavar="HZ")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--lockstep", action="store_true", help="advance only when the setpoint arrives")
+    clock.add_argument("--realtime", action="store_false", dest="lockstep", help="physics on the wall clock (default)")
+    p.add_argument("--offboard", default="127.0.0.1:14540", metavar="HOST:PORT",
+                   help="where the offboard link sends (PX4: 14540)")
+    p.add_argument("--offboard-local-port", type=int, default=14580, metavar="PORT",
+                   help="the offboard link's own port (PX4: 14580; 0: any)")
+    p.add_argument("--gcs", default="127.0.0.1:14550", metavar="HOST:PORT|off",
+                   help="where the ground-station link sends (PX4: 14550)")
+    p.add_argument("--gcs-local-port", type=int, default=18570, metavar="PORT")
+    p.add_argument("--loss-timeout", type=float, default=1.0, metavar="S",
+                   help="offboard loss timeout (PX4 COM_OF_LOSS_T)")
+    p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key file")
+    p.add_argument("--stats-out", default=None, metavar="FILE", help="write counters and latencies here on exit")
+    p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop at this sim time")
+    p.add_argument("--verbose", action="store_true")
+    p.set_defaults(func=cmd_sitl)
+
+    p = sub.add_parser("offboard", help="fly a scenario with GVAC against a MAVLink autopilot")
+    _add_common(p)
+    p.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
+                   help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or serial:DEV[:BAUD]")
+    p.add_argument("--output", choices=("torque", "rates"), default="torque",
+                   help="torque: SET_ACTUATOR_CONTROL_TARGET (the full law); rates: SET_ATTITUDE_TARGET body rates")
+    p.add_argument("--signing-key", default=None, metavar="FILE")
+    p.add_argument("--out", default="out/offboard")
+    p.set_defaults(func=cmd_offboard)
+
+    p = sub.add_parser("fly", help="the main job: SITL and offboard controller as two processes over UDP")
+    _add_common(p)
+    p.add_argument("--output", choices=("torque", "rates"), default="torque")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--lockstep", action="store_true", default=True, help="deterministic (default)")
+    clock.add_argument("--realtime", action="store_false", dest="lockstep")
+    p.add_argument("--port", type=int, default=14540, help="UDP port of the offboard link (0: a free one)")
+    p.add_argument("--out", default="out/fly")
+    p.set_defaults(func=cmd_fly)
     return ap
 
 

@@ -141,3 +141,28 @@ def normalize_torque(torque_nm: Vec3, torque_max_nm: Vec3) -> Vec3:
 def denormalize_torque(torque_norm: Vec3, torque_max_nm: Vec3) -> Vec3:
     """−1..1 body torques → [N·m]."""
     return tuple(t * m for t, m in zip(torque_norm, torque_max_nm))  # type: ignore[return-value]
+
+
+def rotmat_to_quat(R) -> Quat:
+    """R_ned_frd (row-major 3×3) → q_ned_frd, scalar first and non-negative (Shepperd)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    tr = r00 + r11 + r22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    if q[0] < 0.0:
+        q = (-q[0], -q[1], -q[2], -q[3])
+    return quat_normalize(q)
+
+
+def quat_conjugate(q: Quat) -> Quat:
+    return (q[0], -q[1], -q[2], -q[3])

@@ -41,7 +41,7 @@ class Plant:
     def __init__(self, vehicle: VehicleParams, *, dt: float = 1e-3,
                  disturbances: tuple[DisturbanceParams, ...] = (),
                  noise: NoiseParams = NoiseParams(), seed: int = 0,
-                 initial_yaw_rad: float = 0.0):
+                 initial_yaw_rad: float = 0.0, disturbance_t0: float = 0.0):
         if not dt > 0.0:
             raise ValueError(f"physics dt must be > 0 s, got {dt}")
         self.vehicle = vehicle
@@ -56,6 +56,9 @@ class Plant:
         self.mixer = Mixer(vehicle)
         self.t = 0.0
         self.steps = 0
+        # plant time at which the scenario's disturbance schedule starts (the SITL sets it
+        # at the first arming; inf: not started)
+        self.disturbance_t0 = disturbance_t0
         h = 0.5 * initial_yaw_rad
         self.x = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.cos(h), 0.0, 0.0, math.sin(h), 0.0, 0.0, 0.0]
         self.motors = [vehicle.motor_thrust_min_n] * 4
@@ -79,7 +82,7 @@ class Plant:
 
     # -- stepping --------------------------------------------------------------------
     def step(self) -> None:
-        f_ext, tau_ext = self.disturbances.wrench(self.t)
+        f_ext, tau_ext = self.disturbances.wrench(self.t - self.disturbance_t0)
         self.last_wrench_ext = (f_ext, tau_ext)
         self.x, self.motors = self._rk4(self.x, self.motors, self.motor_cmd, self.dt, f_ext, tau_ext)
         x = self.x

@@ -1,0 +1,89 @@
+"""``gvac fly``: the SITL and the offboard controller as two processes over loopback UDP.
+
+It starts ``gvac sitl`` (lockstep or real time) and ``gvac offboard`` on the same port,
+waits for the controller to fly the scenario, land and see the disarm, stops the SITL with
+SIGTERM, and merges the SITL's transport figures into ``DIR/metrics.json``.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+from . import config
+from .cli import print_summary
+from .metrics import write_json
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def fly(args) -> int:
+    scen = config.load("scenario", args.scenario)       # fail early, before any process
+    config.load("controller", args.controller)
+    config.load("vehicle", args.vehicle)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    port = args.port or free_udp_port()
+    mode = "--lockstep" if args.lockstep else "--realtime"
+    common = ["--scenario", str(args.scenario), "--vehicle", str(args.vehicle)]
+    if args.physics_rate:
+        common += ["--physics-rate", str(args.physics_rate)]
+    sitl_cmd = [sys.executable, "-m", "gvac.cli", "sitl", mode, *common,
+                "--offboard", f"127.0.0.1:{port}", "--offboard-local-port", "0",
+                "--gcs", "127.0.0.1:14550", "--gcs-local-port", "0",
+                "--stats-out", str(out / "sitl_stats.json")]
+    off_cmd = [sys.executable, "-m", "gvac.cli", "offboard", *common, "--controller", str(args.controller),
+               "--output", args.output, "--connect", f"udpin:127.0.0.1:{port}", "--out", str(out)]
+    if args.control_rate:
+        off_cmd += ["--control-rate", str(args.control_rate)]
+    print(f"gvac fly: SITL ({mode[2:]}) and offboard controller ({args.output}) on udp 127.0.0.1:{port}")
+    with open(out / "sitl.log", "w") as sitl_log:
+        sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT)
+        try:
+            # the flight itself, plus time for the hand-shake and landing; real time is 1:1
+            budget = 120.0 + (3.0 if not args.lockstep else 1.0) * scen.duration_s
+            off = subprocess.run(off_cmd, timeout=budget)
+            rc = off.returncode
+        except subprocess.TimeoutExpired:
+            print(f"gvac fly: error: the offboard controller did not finish within {budget:.0f} s",
+                  file=sys.stderr)
+            rc = 124
+        finally:
+            sitl.send_signal(signal.SIGTERM)
+            try:
+                sitl.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                sitl.kill()
+                sitl.wait()
+    if rc != 0:
+        print(f"gvac fly: the offboard controller exited with {rc}; SITL output in {out}/sitl.log",
+              file=sys.stderr)
+        return rc
+    stats_path = out / "sitl_stats.json"
+    metrics_path = out / "metrics.json"
+    if sitl.returncode != 0 or not stats_path.is_file():
+        print(f"gvac fly: error: the SITL exited with {sitl.returncode} (see {out}/sitl.log)", file=sys.stderr)
+        return 1
+    stats = json.loads(stats_path.read_text())
+    metrics = json.loads(metrics_path.read_text())
+    wall = metrics.get("wall_time_s")
+    metrics["transport"] = {
+        "mode": stats["mode"], "output": args.output, "cycles": stats["cycles"],
+        "late_or_missing_setpoints": stats["late_or_missing_setpoints"],
+        "latency_ms_p50": stats["latency_ms_p50"], "latency_ms_p99": stats["latency_ms_p99"],
+        "real_time_factor": scen.duration_s / wall if wall else None,
+        "rejected_messages": stats["rejected"],
+    }
+    write_json(metrics_path, metrics)
+    t = metrics["transport"]
+    print(f"transport: {t['mode']}, {t['cycles']} cycles, {t['late_or_missing_setpoints']} late or missing, "
+          f"latency p50 {t['latency_ms_p50']:.3f} ms, p99 {t['latency_ms_p99']:.3f} ms, "
+          f"{t['real_time_factor']:.1f}× real time")
+    return 0

@@ -1,0 +1,263 @@
+"""The offboard controller process: GVAC against a MAVLink endpoint (a PX4 autopilot or our SITL).
+
+The PX4 offboard sequence: wait for the autopilot's HEARTBEAT; ask for ATTITUDE_QUATERNION
+and LOCAL_POSITION_NED at the control rate (SET_MESSAGE_INTERVAL); answer every telemetry
+sample with a setpoint (idle until armed, so the stream is live before OFFBOARD is asked
+for); switch to OFFBOARD; arm; fly the scenario; land (NAV_LAND) and wait for the
+autopilot's disarm. Every command is checked against its COMMAND_ACK, with retries.
+
+Time for the law and the scenario comes only from the telemetry stamps. The wall clock is
+used for link supervision alone: ACK timeouts, and stale telemetry, on which the process
+stops commanding, says so and exits non-zero (the autopilot's failsafe takes over).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mavlink_bridge.link import LinkError, connect, mavlink2 as m
+from mavlink_bridge.messages import (
+    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
+    encode_torque_setpoint, px4_mode_of)
+from mavlink_bridge.types import RateSetpoint, TorqueSetpoint, VehicleState
+from sitl_plant.params import VehicleParams
+
+from .config import ScenarioParams
+from .controller import QuadrotorController
+from .metrics import compute_metrics, log_row
+from .params import ControllerParams
+from .scenario import reference_at, vehicle_model
+
+RESULT_NAMES = {v: k for k, v in vars(m).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
+
+
+class OffboardError(RuntimeError):
+    """The flight could not go on; the message says why. ``code`` is the exit status."""
+
+    def __init__(self, msg: str, code: int = 1):
+        super().__init__(msg)
+        self.code = code
+
+
+@dataclass
+class OffboardOptions:
+    connect: str = "udpin:0.0.0.0:14540"
+    output: str = "torque"                 # torque | rates
+    heartbeat_timeout_s: float = 15.0
+    ack_timeout_s: float = 1.0
+    ack_retries: int = 3
+    stale_timeout_s: float = 0.5           # no new telemetry for this long: stop
+    prestream_s: float = 0.5               # telemetry time of setpoints before OFFBOARD
+    land_timeout_s: float = 30.0           # telemetry time to wait for the disarm
+    signing_key: bytes | None = None
+    tlog: Path | None = None
+    source_system: int = 255
+    source_component: int = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
+
+
+@dataclass
+class OffboardResult:
+    log: np.ndarray
+    metrics: dict
+
+
+class _Command:
+    """One COMMAND_LONG in flight: resend on timeout, fail after the retries."""
+
+    def __init__(self, command: int, params, name: str):
+        self.command, self.params, self.name = command, list(params) + [0.0] * (7 - len(params)), name
+        self.sent_at = -math.inf
+        self.tries = 0
+
+
+class OffboardNode:
+    def __init__(self, vehicle: VehicleParams, controller: ControllerParams, scenario: ScenarioParams,
+                 options: OffboardOptions, control_rate_hz: float, log=print):
+        if options.output not in ("torque", "rates"):
+            raise ValueError(f"--output must be torque or rates, got {options.output!r}")
+        self.opt = options
+        self.scenario = scenario
+        self.control_rate_hz = control_rate_hz
+        self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
+        self.ctrl = QuadrotorController(controller, vehicle_model(vehicle))
+        self.say = log
+        self.conn = connect(options.connect, source_system=options.source_system,
+                            source_component=options.source_component, signing_key=options.signing_key)
+        if options.tlog is not None:
+            self.conn.setup_logfile(str(options.tlog))
+        self.target = None
+        self.assembler = StateAssembler()
+        self.rows: list[list[float]] = []
+        self.last_setpoint = None
+        self.last_text = ""
+        self.armed_seen = False
+        self.autopilot_armed = False
+        self.autopilot_mode = (0, 0)
+        self._hb_wall = 0.0
+
+    # ---------------------------------------------------------------- link helpers
+    def send_heartbeat(self) -> None:
+        now = time.monotonic()
+        if now - self._hb_wall >= 1.0:
+            self.conn.mav.heartbeat_send(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0,
+                                         m.MAV_STATE_ACTIVE)
+            self._hb_wall = now
+
+    def send_command(self, c: _Command) -> None:
+        ts, tc = self.target
+        self.conn.mav.command_long_send(ts, tc, c.command, c.tries, *c.params)
+        c.sent_at = time.monotonic()
+        c.tries += 1
+
+    def wait_heartbeat(self) -> None:
+        deadline = time.monotonic() + self.opt.heartbeat_timeout_s
+        while time.monotonic() < deadline:
+            self.send_heartbeat()
+            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if msg is not None and msg.autopilot != m.MAV_AUTOPILOT_INVALID:
+                self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+                self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
+                         f"({'PX4' if msg.autopilot == m.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
+                         f"{self.opt.connect}")
+                return
+        raise OffboardError(f"no autopilot HEARTBEAT on {self.opt.connect} within "
+                            f"{self.opt.heartbeat_timeout_s:.0f} s")
+
+    # ---------------------------------------------------------------- setpoints
+    def send_setpoint(self, t_stamp: float, thrust_n: float, torque, rates) -> None:
+        if self.opt.output == "torque":
+            sp = TorqueSetpoint(t_stamp, thrust_n, torque)
+            msg = encode_torque_setpoint(self.conn.mav, sp, self.limits, self.target)
+        else:
+            sp = RateSetpoint(t_stamp, thrust_n, rates)
+            msg = encode_rate_setpoint(self.conn.mav, sp, self.limits, self.target)
+        self.conn.mav.send(msg)
+        self.last_setpoint = msg
+
+    # ---------------------------------------------------------------- the flight
+    def run(self) -> OffboardResult:
+        self.wait_heartbeat()
+        period_us = 1e6 / self.control_rate_hz
+        pending = [
+            _Command(m.MAV_CMD_SET_MESSAGE_INTERVAL, [m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
+            _Command(m.MAV_CMD_SET_MESSAGE_INTERVAL, [m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
+        ]
+        phase = "streams"
+        prestream_from = None
+        t_start = None
+        t_land = None
+        cmd: _Command | None = None
+        last_new_state = time.monotonic()
+        scen = self.scenario
+        wall0 = time.perf_counter()
+        wall = math.nan
+        while True:
+            self.send_heartbeat()
+            # the command in flight: send, resend, or give up
+            if cmd is None and pending:
+                cmd = pending.pop(0)
+            if cmd is not None and time.monotonic() - cmd.sent_at > self.opt.ack_timeout_s:
+                if cmd.tries >= self.opt.ack_retries:
+                    raise OffboardError(f"{cmd.name}: no COMMAND_ACK after {cmd.tries} tries")
+                self.send_command(cmd)
+            msg = self.conn.recv_match(blocking=True, timeout=0.05)
+            now = time.monotonic()
+            if msg is None:
+                if now - last_new_state > self.opt.stale_timeout_s and self.assembler.last_stamp_ms is not None:
+                    raise OffboardError(
+                        f"telemetry stale for {now - last_new_state:.2f} s (last stamp "
+                        f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
+                        "autopilot's failsafe takes over", code=3)
+                continue
+            kind = msg.get_type()
+            if kind == "COMMAND_ACK" and cmd is not None and msg.command == cmd.command:
+                if msg.result == m.MAV_RESULT_IN_PROGRESS:
+                    continue
+                if msg.result != m.MAV_RESULT_ACCEPTED:
+                    why = f" ({self.last_text})" if self.last_text else ""
+                    raise OffboardError(f"{cmd.name}: refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
+                self.say(f"[offboard] {cmd.name}: accepted")
+                done, cmd = cmd, None
+                if done.command == m.MAV_CMD_DO_SET_MODE:
+                    pending.append(_Command(m.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
+                    phase = "arming"
+                elif done.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
+                    phase = "flying"
+                elif done.command == m.MAV_CMD_NAV_LAND:
+                    phase = "landing"
+                continue
+            if kind == "STATUSTEXT":
+                self.last_text = msg.text
+                self.say(f"[offboard] autopilot says: {msg.text}")
+                continue
+            if kind == "HEARTBEAT" and self.target and msg.get_srcSystem() == self.target[0] \
+                    and msg.get_srcComponent() == self.target[1]:
+                self.autopilot_armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.autopilot_mode = px4_mode_of(msg.custom_mode)
+                self.armed_seen |= self.autopilot_armed
+                if phase == "flying" and self.autopilot_mode[0] != MAIN_OFFBOARD:
+                    raise OffboardError(f"autopilot left OFFBOARD during the flight ({self.last_text})")
+                if phase == "landing" and self.armed_seen and not self.autopilot_armed:
+                    break
+                continue
+            try:
+                state = self.assembler.add(msg)
+            except InvalidMessage as e:
+                self.say(f"[offboard] telemetry dropped: {e}")
+                continue
+            if state is None:
+                if self.assembler.repeated and self.last_setpoint is not None:
+                    self.conn.mav.send(self.last_setpoint)     # lockstep beacon: answer again
+                    last_new_state = now
+                continue
+            last_new_state = now
+            # one telemetry sample → one setpoint
+            if phase == "flying" and t_start is None:
+                t_start = state.time_s
+                self.ctrl.reset()
+                wall0 = time.perf_counter()
+                self.say(f"[offboard] flying the scenario from t={t_start:.3f} s")
+            if phase in ("flying", "land-requested"):
+                t = state.time_s - t_start
+                if phase == "flying" and t >= scen.duration_s - 1e-9:
+                    wall = time.perf_counter() - wall0
+                    pending.append(_Command(m.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
+                    phase = "land-requested"      # fly the last reference until AUTO.LAND
+                    t_land = state.time_s
+                ref = reference_at(scen.reference, min(t, scen.duration_s))
+                shifted = VehicleState(t, state.p_ned_m, state.v_ned_mps, state.q_ned_frd,
+                                       state.omega_frd_radps)
+                c, status = self.ctrl.update(shifted, ref)
+                self.send_setpoint(state.time_s, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
+                if phase == "flying":
+                    self.rows.append(log_row(t, ref, shifted, c, status))
+            else:
+                self.send_setpoint(state.time_s, *self._idle())
+                if phase == "streams" and cmd is None and not pending:
+                    phase = "prestream"
+                    prestream_from = state.time_s
+                elif phase == "prestream" and state.time_s - prestream_from >= self.opt.prestream_s:
+                    pending.append(_Command(m.MAV_CMD_DO_SET_MODE,
+                                            [m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0], "OFFBOARD"))
+                    phase = "offboard-requested"
+                elif phase == "landing" and t_land is not None and state.time_s - t_land > self.opt.land_timeout_s:
+                    raise OffboardError(f"not disarmed {self.opt.land_timeout_s:.0f} s after NAV_LAND")
+        self.say("[offboard] landed and disarmed")
+        log = np.asarray(self.rows, dtype=float)
+        metrics = compute_metrics(log, duration_s=scen.duration_s, settle_after_s=scen.settle_after_s)
+        return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall,
+                                    "settle_after_s": scen.settle_after_s,
+                                    "control_rate_hz": self.control_rate_hz, **metrics})
+
+    def _idle(self):
+        return 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass

@@ -1,0 +1,118 @@
+"""pymavlink connections: the one place where MAVLink 2 is chosen and pymavlink is imported.
+
+``connect("udpin:0.0.0.0:14540")`` opens a connection from a URL-like string:
+``udpin:HOST:PORT`` (listen, answer whoever writes), ``udpout:HOST:PORT`` (send to),
+``tcp:HOST:PORT``, ``serial:DEVICE[:BAUD]``. Signing (MAVLink 2) from a key file.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from pathlib import Path
+
+# MAVLink 2, chosen once, before pymavlink is first imported (mavutil reads it at import).
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+SCHEMES = ("udpin", "udpout", "tcp", "serial")
+# messages that may stay unsigned on a signed link (as on PX4)
+UNSIGNED_OK = frozenset({mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_RADIO_STATUS})
+
+
+class LinkError(RuntimeError):
+    """A connection that cannot be opened or used; the message says what and why."""
+
+
+def parse_url(url: str) -> tuple[str, str, int]:
+    """URL → (pymavlink device string, scheme, baud)."""
+    scheme, sep, rest = url.partition(":")
+    if not sep or scheme not in SCHEMES or not rest:
+        raise LinkError(f"connection {url!r}: expected one of "
+                        f"{', '.join(s + ':...' for s in SCHEMES)}")
+    if scheme == "serial":
+        dev, _, baud = rest.partition(":")
+        try:
+            return dev, scheme, int(baud) if baud else 57600
+        except ValueError:
+            raise LinkError(f"connection {url!r}: baud {baud!r} is not a number") from None
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise LinkError(f"connection {url!r}: expected {scheme}:HOST:PORT")
+    return f"{scheme}:{host}:{port}", scheme, 0
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """A key file → the 32-byte MAVLink 2 secret: 64 hex digits are used as they are,
+    any other content is hashed with SHA-256 (a passphrase file)."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes().strip()
+    except OSError as e:
+        raise LinkError(f"signing key {p}: {e.strerror}") from None
+    if not raw:
+        raise LinkError(f"signing key {p}: file is empty")
+    try:
+        text = raw.decode()
+        if len(text) == 64:
+            return bytes.fromhex(text)
+    except (UnicodeDecodeError, ValueError):
+        pass
+    return hashlib.sha256(raw).digest()
+
+
+def _allow_unsigned(_mav, msg_id: int) -> bool:
+    return msg_id in UNSIGNED_OK
+
+
+def setup_signing(mav: "mavlink2.MAVLink", key: bytes, link_id: int = 0) -> None:
+    """Sign outgoing messages; refuse unsigned incoming ones except HEARTBEAT/RADIO_STATUS."""
+    s = mav.signing
+    s.secret_key = key
+    s.link_id = link_id
+    s.sign_outgoing = True
+    s.allow_unsigned_callback = _allow_unsigned
+    # MAVLink timestamps: 10 µs units since 2015-01-01
+    s.timestamp = max(s.timestamp, int((time.time() - 1420070400) * 1e5))
+
+
+def connect(url: str, *, source_system: int = 255, source_component: int = 191,
+            signing_key: bytes | None = None):
+    """Open a pymavlink connection (MAVLink 2, common dialect)."""
+    device, scheme, baud = parse_url(url)
+    try:
+        conn = mavutil.mavlink_connection(device, baud=baud or 115200, source_system=source_system,
+                                          source_component=source_component, dialect="common",
+                                          autoreconnect=scheme == "tcp")
+    except OSError as e:
+        raise LinkError(f"connection {url!r}: {e.strerror or e}") from None
+    if signing_key is not None:
+        setup_signing(conn.mav, signing_key)
+    return conn
+
+
+def codec(source_system: int, source_component: int) -> "mavlink2.MAVLink":
+    """A MAVLink 2 encoder/decoder with no transport (the SITL owns its sockets)."""
+    mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+    mav.robust_parsing = True
+    return mav
+
+
+class LinkMonitor:
+    """Detects a lost link: nothing heard for ``timeout_s`` of the monitor's clock."""
+
+    def __init__(self, timeout_s: float, clock=time.monotonic):
+        self.timeout_s = timeout_s
+        self.clock = clock
+        self.last_heard: float | None = None
+
+    def heard(self) -> None:
+        self.last_heard = self.clock()
+
+    def lost(self) -> bool:
+        return self.last_heard is None or self.clock() - self.last_heard > self.timeout_s
+
+    def silence_s(self) -> float:
+        return float("inf") if self.last_heard is None else self.clock() - self.last_heard

@@ -1,0 +1,163 @@
+"""MAVLink messages ↔ the dataclasses of ``mavlink_bridge.types`` (both ways), and PX4 modes.
+
+Units on the wire are MAVLink's (ms/µs stamps, float32 SI fields, normalised thrust and
+torque); inside, SI and the dataclasses. Every decode checks finiteness and range and
+raises ``InvalidMessage`` with the field and the reason: a bad packet is never applied.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from . import frames
+from .link import mavlink2 as m
+from .types import RateSetpoint, TorqueSetpoint, VehicleState, AttitudeSetpoint
+
+# PX4 custom modes (px4_custom_mode.h): custom_mode = main << 16 | sub << 24
+MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 5, 6, 7
+SUB_AUTO_READY, SUB_AUTO_TAKEOFF, SUB_AUTO_LOITER, SUB_AUTO_MISSION, SUB_AUTO_RTL, SUB_AUTO_LAND = 1, 2, 3, 4, 5, 6
+
+# SET_ATTITUDE_TARGET type_mask bits
+ATT_IGNORE_ROLL_RATE, ATT_IGNORE_PITCH_RATE, ATT_IGNORE_YAW_RATE = 1, 2, 4
+ATT_IGNORE_THRUST, ATT_IGNORE_ATTITUDE = 64, 128
+TYPE_MASK_BODY_RATES = ATT_IGNORE_ATTITUDE       # 128: rates + thrust
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+def px4_mode_of(custom_mode: int) -> tuple[int, int]:
+    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+MODE_NAMES = {
+    (MAIN_MANUAL, 0): "MANUAL", (MAIN_ALTCTL, 0): "ALTCTL", (MAIN_POSCTL, 0): "POSCTL",
+    (MAIN_OFFBOARD, 0): "OFFBOARD", (MAIN_STABILIZED, 0): "STABILIZED", (MAIN_ACRO, 0): "ACRO",
+    (MAIN_AUTO, SUB_AUTO_LOITER): "AUTO.LOITER", (MAIN_AUTO, SUB_AUTO_LAND): "AUTO.LAND",
+    (MAIN_AUTO, SUB_AUTO_TAKEOFF): "AUTO.TAKEOFF", (MAIN_AUTO, SUB_AUTO_READY): "AUTO.READY",
+    (MAIN_AUTO, SUB_AUTO_RTL): "AUTO.RTL", (MAIN_AUTO, SUB_AUTO_MISSION): "AUTO.MISSION",
+}
+
+
+class InvalidMessage(ValueError):
+    """A message whose fields cannot be applied (NaN/Inf, out of range)."""
+
+
+def _finite(name: str, *values: float) -> None:
+    for v in values:
+        if not math.isfinite(v):
+            raise InvalidMessage(f"{name}: not finite ({v})")
+
+
+# -- telemetry -------------------------------------------------------------------------
+def encode_state(mav: "m.MAVLink", s: VehicleState) -> list:
+    """A state → ATTITUDE_QUATERNION, ATTITUDE and LOCAL_POSITION_NED (same stamp, ms)."""
+    t_ms = int(round(s.time_s * 1000.0))
+    r, p, y = frames.quat_to_euler(s.q_ned_frd)
+    w = s.omega_frd_radps
+    return [
+        mav.attitude_quaternion_encode(t_ms, *s.q_ned_frd, *w, [0.0, 0.0, 0.0, 0.0]),
+        mav.attitude_encode(t_ms, r, p, y, *w),
+        mav.local_position_ned_encode(t_ms, *s.p_ned_m, *s.v_ned_mps),
+    ]
+
+
+class StateAssembler:
+    """Builds a VehicleState on each new ATTITUDE_QUATERNION, with the newest
+    LOCAL_POSITION_NED, stamped with the attitude's time.
+
+    The SITL sends the position of an instant just before its attitude sample, so in
+    lockstep both carry the same stamp. ``add`` returns the new state, or None; a sample
+    whose stamp was already seen sets ``repeated`` (the lockstep beacon: answer it again).
+    """
+
+    def __init__(self):
+        self.pos = None
+        self.last_stamp_ms: int | None = None
+        self.repeated = False
+
+    def add(self, msg) -> VehicleState | None:
+        self.repeated = False
+        kind = msg.get_type()
+        if kind == "LOCAL_POSITION_NED":
+            _finite("LOCAL_POSITION_NED", msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            self.pos = msg
+            return None
+        if kind != "ATTITUDE_QUATERNION":
+            return None
+        a = msg
+        _finite("ATTITUDE_QUATERNION", a.q1, a.q2, a.q3, a.q4, a.rollspeed, a.pitchspeed, a.yawspeed)
+        p = self.pos
+        if p is None:
+            return None
+        if self.last_stamp_ms is not None and a.time_boot_ms <= self.last_stamp_ms:
+            self.repeated = a.time_boot_ms == self.last_stamp_ms
+            return None
+        self.last_stamp_ms = a.time_boot_ms
+        q = frames.quat_normalize((a.q1, a.q2, a.q3, a.q4))
+        return VehicleState(a.time_boot_ms / 1000.0, (p.x, p.y, p.z), (p.vx, p.vy, p.vz), q,
+                            (a.rollspeed, a.pitchspeed, a.yawspeed))
+
+
+# -- setpoints -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Limits:
+    """The vehicle's maximum collective thrust [N] and per-axis torques [N·m]."""
+    thrust_max_n: float
+    torque_max_nm: tuple[float, float, float]
+
+
+def encode_torque_setpoint(mav, sp: TorqueSetpoint, lim: Limits, target=(1, 1)):
+    """SET_ACTUATOR_CONTROL_TARGET, group 0: controls[0..2] torque −1..1, controls[3] thrust 0..1."""
+    tn = frames.normalize_torque(sp.torque_frd_nm, lim.torque_max_nm)
+    controls = [tn[0], tn[1], tn[2], frames.normalize_thrust(sp.thrust_n, lim.thrust_max_n),
+                0.0, 0.0, 0.0, 0.0]
+    return mav.set_actuator_control_target_encode(int(round(sp.time_s * 1e6)), 0, target[0],
+                                                  target[1], controls)
+
+
+def decode_torque_setpoint(msg, lim: Limits) -> TorqueSetpoint:
+    if msg.group_mlx != 0:
+        raise InvalidMessage(f"SET_ACTUATOR_CONTROL_TARGET: group_mlx {msg.group_mlx} (only 0)")
+    c = list(msg.controls)
+    _finite("SET_ACTUATOR_CONTROL_TARGET.controls", *c[:4])
+    if any(abs(v) > 1.0 for v in c[:3]) or not 0.0 <= c[3] <= 1.0:
+        raise InvalidMessage(f"SET_ACTUATOR_CONTROL_TARGET.controls out of range: {c[:4]}")
+    return TorqueSetpoint(msg.time_usec / 1e6, frames.denormalize_thrust(c[3], lim.thrust_max_n),
+                          frames.denormalize_torque((c[0], c[1], c[2]), lim.torque_max_nm))
+
+
+def encode_rate_setpoint(mav, sp: RateSetpoint, lim: Limits, target=(1, 1)):
+    """SET_ATTITUDE_TARGET with type_mask 128: body rates FRD [rad/s] and thrust 0..1."""
+    return mav.set_attitude_target_encode(int(round(sp.time_s * 1000.0)), target[0], target[1],
+                                          TYPE_MASK_BODY_RATES, [1.0, 0.0, 0.0, 0.0],
+                                          *sp.omega_frd_radps,
+                                          frames.normalize_thrust(sp.thrust_n, lim.thrust_max_n))
+
+
+MAX_RATE_RADPS = 20.0
+
+
+def decode_attitude_target(msg, lim: Limits) -> RateSetpoint | AttitudeSetpoint:
+    """SET_ATTITUDE_TARGET → RateSetpoint (attitude ignored) or AttitudeSetpoint."""
+    _finite("SET_ATTITUDE_TARGET", msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate,
+            msg.thrust, *msg.q)
+    if msg.type_mask & ATT_IGNORE_THRUST:
+        raise InvalidMessage("SET_ATTITUDE_TARGET: thrust ignored (type_mask bit 6) is not supported")
+    if not 0.0 <= msg.thrust <= 1.0:
+        raise InvalidMessage(f"SET_ATTITUDE_TARGET.thrust {msg.thrust} outside 0..1")
+    rates = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)
+    if any(abs(r) > MAX_RATE_RADPS for r in rates):
+        raise InvalidMessage(f"SET_ATTITUDE_TARGET rates {rates} beyond ±{MAX_RATE_RADPS} rad/s")
+    thrust = frames.denormalize_thrust(msg.thrust, lim.thrust_max_n)
+    t = msg.time_boot_ms / 1000.0
+    if msg.type_mask & ATT_IGNORE_ATTITUDE:
+        if msg.type_mask & (ATT_IGNORE_ROLL_RATE | ATT_IGNORE_PITCH_RATE | ATT_IGNORE_YAW_RATE):
+            raise InvalidMessage("SET_ATTITUDE_TARGET: attitude and a rate both ignored")
+        return RateSetpoint(t, thrust, rates)
+    n = math.sqrt(sum(v * v for v in msg.q))
+    if abs(n - 1.0) > 1e-2:
+        raise InvalidMessage(f"SET_ATTITUDE_TARGET.q not a unit quaternion (|q| = {n:.4f})")
+    yaw_ff = 0.0 if msg.type_mask & ATT_IGNORE_YAW_RATE else msg.body_yaw_rate
+    return AttitudeSetpoint(t, thrust, tuple(v / n for v in msg.q), yaw_ff)

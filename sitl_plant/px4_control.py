@@ -1,0 +1,124 @@
+"""PX4-style inner loops of the SITL: rate PID, quaternion attitude P, and a small position
+controller for the autopilot's own modes (hold, land, take-off).
+
+Gains are PX4's defaults (MC_*), which act on normalised torque; the torque is then scaled
+by this vehicle's per-axis maximum (``VehicleParams.torque_max_nm``), as PX4's control
+allocation does. Pure math: the server owns the clock and calls ``update`` with dt.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mavlink_bridge import frames
+
+from .params import VehicleParams, param
+
+
+@dataclass(frozen=True)
+class Px4Gains:
+    roll_p: float = param(4.0, "1/s", 0.0, doc="MC_ROLL_P (the SPEC's value)")
+    pitch_p: float = param(4.0, "1/s", 0.0, doc="MC_PITCH_P")
+    yaw_p: float = param(2.8, "1/s", 0.0, doc="MC_YAW_P")
+    rate_p: tuple[float, float, float] = param((0.15, 0.15, 0.2), "", 0.0, doc="MC_*RATE_P")
+    rate_i: tuple[float, float, float] = param((0.2, 0.2, 0.1), "", 0.0, doc="MC_*RATE_I")
+    rate_d: tuple[float, float, float] = param((0.003, 0.003, 0.0), "", 0.0, doc="MC_*RATE_D")
+    rate_int_lim: tuple[float, float, float] = param((0.3, 0.3, 0.3), "", 0.0, doc="MC_*R_INT_LIM")
+    rate_max_radps: tuple[float, float, float] = param((math.radians(220), math.radians(220),
+                                                        math.radians(200)), "rad/s", 0.0)
+    # position control (MPC_*)
+    xy_p: float = param(0.95, "1/s", 0.0)
+    z_p: float = param(1.0, "1/s", 0.0)
+    xy_vel_p: float = param(1.8, "1/s", 0.0)
+    z_vel_p: float = param(4.0, "1/s", 0.0)
+    z_vel_i: float = param(2.0, "1/s²", 0.0)
+    tilt_max_rad: float = param(math.radians(45.0), "rad", 0.0, 1.5)
+    land_speed_mps: float = param(0.7, "m/s", 0.0)
+    takeoff_speed_mps: float = param(1.5, "m/s", 0.0)
+
+
+class RateController:
+    """PID on body rates FRD with derivative on the measured rate, integrator limits and no
+    integration towards a saturated output. Output: normalised torque −1..1 per axis."""
+
+    def __init__(self, g: Px4Gains):
+        self.g = g
+        self.integral = [0.0, 0.0, 0.0]
+        self.prev_rate: tuple[float, float, float] | None = None
+
+    def reset(self) -> None:
+        self.integral = [0.0, 0.0, 0.0]
+        self.prev_rate = None
+
+    def update(self, rate_sp, rate, dt: float, landed: bool = False) -> tuple[float, float, float]:
+        g = self.g
+        prev = self.prev_rate if self.prev_rate is not None else rate
+        out = []
+        for i in range(3):
+            e = rate_sp[i] - rate[i]
+            d = (rate[i] - prev[i]) / dt if dt > 0.0 else 0.0
+            u = g.rate_p[i] * e + self.integral[i] - g.rate_d[i] * d
+            sat = min(max(u, -1.0), 1.0)
+            if not landed and dt > 0.0 and (sat == u or (u > 1.0) != (e > 0.0)):
+                lim = g.rate_int_lim[i]
+                self.integral[i] = min(max(self.integral[i] + g.rate_i[i] * e * dt, -lim), lim)
+            out.append(sat)
+        self.prev_rate = tuple(rate)
+        return (out[0], out[1], out[2])
+
+
+def attitude_rate_setpoint(g: Px4Gains, q, q_sp, yaw_rate_ff: float = 0.0) -> tuple[float, float, float]:
+    """Quaternion P attitude control: body-rate setpoint FRD [rad/s], limited per axis."""
+    qe = frames.quat_multiply(frames.quat_conjugate(q), q_sp)
+    s = 1.0 if qe[0] >= 0.0 else -1.0        # shortest rotation
+    r = (2.0 * g.roll_p * s * qe[1], 2.0 * g.pitch_p * s * qe[2], 2.0 * g.yaw_p * s * qe[3])
+    # yaw-rate feed-forward is about the world down axis, expressed in the body frame
+    R = frames.quat_to_rotmat(q)
+    ff = (R[2][0] * yaw_rate_ff, R[2][1] * yaw_rate_ff, R[2][2] * yaw_rate_ff)
+    lim = g.rate_max_radps
+    return tuple(min(max(a + b, -m), m) for a, b, m in zip(r, ff, lim))  # type: ignore[return-value]
+
+
+class PositionController:
+    """P position → PI velocity → acceleration → thrust vector and attitude (PX4's MPC cascade,
+    simplified). ``update`` returns collective thrust [N] and q_ned_frd setpoint."""
+
+    def __init__(self, g: Px4Gains, v: VehicleParams):
+        self.g = g
+        self.m = v.mass_kg
+        self.grav = v.gravity_mps2
+        self.thrust_max = v.thrust_max_n
+        self.z_int = 0.0
+
+    def reset(self) -> None:
+        self.z_int = 0.0
+
+    def update(self, p_ned, v_ned, p_sp_ned, yaw_sp: float, dt: float,
+               vz_override: float | None = None) -> tuple[float, tuple]:
+        g = self.g
+        vsp = [g.xy_p * (p_sp_ned[0] - p_ned[0]), g.xy_p * (p_sp_ned[1] - p_ned[1]),
+               g.z_p * (p_sp_ned[2] - p_ned[2]) if vz_override is None else vz_override]
+        vsp = [min(max(vsp[0], -5.0), 5.0), min(max(vsp[1], -5.0), 5.0), min(max(vsp[2], -3.0), 1.5)]
+        ez = vsp[2] - v_ned[2]
+        self.z_int = min(max(self.z_int + g.z_vel_i * ez * dt, -5.0), 5.0)
+        a = [g.xy_vel_p * (vsp[0] - v_ned[0]), g.xy_vel_p * (vsp[1] - v_ned[1]), g.z_vel_p * ez + self.z_int]
+        # thrust vector f = m (a − g e_down), tilt-limited
+        fx, fy, fz = self.m * a[0], self.m * a[1], self.m * (a[2] - self.grav)
+        fz = min(fz, -0.1 * self.m * self.grav)
+        h = math.hypot(fx, fy)
+        hmax = -fz * math.tan(g.tilt_max_rad)
+        if h > hmax:
+            fx, fy = fx * hmax / h, fy * hmax / h
+        n = math.sqrt(fx * fx + fy * fy + fz * fz)
+        zb = (-fx / n, -fy / n, -fz / n)               # body z (down) points against thrust
+        xc = (math.cos(yaw_sp), math.sin(yaw_sp), 0.0)
+        yb = _cross(zb, xc)
+        yn = math.sqrt(sum(c * c for c in yb))
+        yb = tuple(c / yn for c in yb)
+        xb = _cross(yb, zb)
+        R = tuple(zip(xb, yb, zb))                    # columns are the body axes in NED
+        return min(n, self.thrust_max), frames.rotmat_to_quat(R)
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
