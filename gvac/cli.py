@@ -10,12 +10,21 @@ from .config import ConfigError
 
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="paper", help="scenario preset name or YAML path")
-    p.add_argument("--controller", default="tuned", help="controller preset name or YAML path")
+    p.add_argument("--controller", default=None,
+                   help="controller preset name or YAML path (default: tuned, or tuned-rates "
+                        "with --output rates)")
     p.add_argument("--vehicle", default="default", help="vehicle preset name or YAML path")
     p.add_argument("--physics-rate", type=float, default=None, metavar="HZ",
                    help="physics rate (default: the scenario's, 1000 Hz)")
     p.add_argument("--control-rate", type=float, default=None, metavar="HZ",
                    help="control rate (default: the scenario's, 250 Hz)")
+
+
+def default_controller(args) -> str:
+    """The preset for the chosen output when none is given."""
+    if args.controller is None:
+        args.controller = "tuned-rates" if getattr(args, "output", "torque") == "rates" else "tuned"
+    return args.controller
 
 
 def _positive(name: str, value: float | None) -> None:
@@ -53,7 +62,7 @@ def cmd_sim(args) -> int:
     scen = config.load("scenario", args.scenario)
     try:
         res = simulate(vehicle, ctrl, scen, physics_rate_hz=args.physics_rate,
-                       control_rate_hz=args.control_rate, progress=not args.no_progress,
+                       control_rate_hz=args.control_rate, output=args.output, progress=not args.no_progress,
                        names=(str(args.controller), str(args.scenario)))
     except ValueError as e:
         raise ConfigError(f"command line: {e}") from None
@@ -170,6 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.add_argument("--out", default="out/sim", help="output folder (default: out/sim)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--output", choices=("torque", "rates"), default="torque",
+                   help="torque: the law's thrust and torques; rates: thrust and body rates through "
+                        "the SITL's PX4-style rate loop")
     p.set_defaults(func=cmd_sim)
 
     p = sub.add_parser("sitl", help="run the SITL plant as a PX4-like MAVLink vehicle (until stopped)")
@@ -218,6 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if hasattr(args, "controller"):
+        default_controller(args)
     try:
         return args.func(args)
     except ConfigError as e:

@@ -56,9 +56,15 @@ class QuadrotorController:
     [thrust_min, thrust_max] and torques to ±torque_max of the vehicle model.
     """
 
-    def __init__(self, params: ControllerParams, model: VehicleModel):
+    def __init__(self, params: ControllerParams, model: VehicleModel, output: str = "torque"):
+        """``output``: "torque" (thrust and torques are applied) or "rates" (thrust and the
+        attitude virtual controls are applied; an autopilot's rate loop makes the torques, so
+        the attitude channels' own u is computed for the log only and never saturates)."""
+        if output not in ("torque", "rates"):
+            raise ValueError(f"output must be torque or rates, got {output!r}")
         self.params = params
         self.model = model
+        self.output = output
         self.channels = (Channel(params.altitude), Channel(params.roll), Channel(params.pitch),
                          Channel(params.yaw, wrap=True))
         self._cos_min = math.cos(params.max_tilt_rad)
@@ -90,7 +96,7 @@ class QuadrotorController:
         alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
         cc = max(math.cos(roll) * math.cos(pitch), self._cos_min)
         ch_z, ch_r, ch_p, ch_y = self.channels
-        tq = m.torque_max_nm
+        tq = m.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
         sz = ch_z.update(alt, alt_rate, ref.altitude_m, ref.altitude_rate_mps, cc / m.mass_kg,
                          -m.gravity_mps2, delta, dt, m.thrust_min_n, m.thrust_max_n)
         e, ed = ref.euler_rad, ref.euler_rate_radps
@@ -105,5 +111,7 @@ class QuadrotorController:
 
     @staticmethod
     def _limited_alpha(ch: Channel, s: ChannelStatus) -> float:
+        """The Euler-rate setpoint of the rates output: α (limited), plus the lead term."""
         lim = ch.p.alpha_limit
-        return min(max(s.alpha, -lim), lim)
+        a = s.alpha + ch.p.rate_lead_s * ch.filter.x_c_dot if ch.p.rate_lead_s else s.alpha
+        return min(max(a, -lim), lim)

@@ -83,7 +83,7 @@ class OffboardNode:
         self.scenario = scenario
         self.control_rate_hz = control_rate_hz
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
-        self.ctrl = QuadrotorController(controller, vehicle_model(vehicle))
+        self.ctrl = QuadrotorController(controller, vehicle_model(vehicle), options.output)
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)

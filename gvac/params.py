@@ -68,6 +68,9 @@ class ChannelParams:
     saturation_compensation: bool = param(
         True, doc="feed b·(u_sat − u) into ζ̇2 (Farrell's command-filtered backstepping)")
     fuzzy: FuzzyParams = param(None, default_factory=FuzzyParams)
+    rate_lead_s: float = param(0.0, "s", 0.0, 10.0,
+                               doc="rates output: send α + rate_lead_s·ẋ_c, a lead for the "
+                                   "autopilot's rate-loop lag (0: α as it is)")
 
 
 @dataclass(frozen=True)

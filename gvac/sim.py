@@ -16,6 +16,7 @@ import numpy as np
 
 from sitl_plant.params import VehicleParams
 from sitl_plant.plant import Plant
+from sitl_plant.px4_control import Px4Gains, RateLoop
 
 from .config import ScenarioParams
 from .controller import QuadrotorController
@@ -49,12 +50,18 @@ def make_plant(vehicle: VehicleParams, scenario: ScenarioParams, physics_rate_hz
 
 def simulate(vehicle: VehicleParams, controller: ControllerParams, scenario: ScenarioParams, *,
              physics_rate_hz: float | None = None, control_rate_hz: float | None = None,
-             progress: bool = False, names: tuple[str, str] = ("", "")) -> SimResult:
+             output: str = "torque", progress: bool = False,
+             names: tuple[str, str] = ("", "")) -> SimResult:
+    """Fly ``scenario`` in process. ``output``: "torque" sends the law's thrust and torques to
+    the mixer; "rates" sends thrust and body-rate setpoints through the SITL's PX4-style rate
+    loop (the same code the SITL runs for SET_ATTITUDE_TARGET), at the physics rate."""
     phys_hz = physics_rate_hz or scenario.physics_rate_hz
     ctrl_hz = control_rate_hz or scenario.control_rate_hz
     ratio = steps_per_control(phys_hz, ctrl_hz)
     plant = make_plant(vehicle, scenario, phys_hz)
-    ctrl = QuadrotorController(controller, vehicle_model(vehicle))
+    ctrl = QuadrotorController(controller, vehicle_model(vehicle), output)
+    rate_loop = RateLoop(Px4Gains(), plant.vehicle) if output == "rates" else None
+    current = None
     n_steps = int(round(scenario.duration_s * phys_hz))
     dt = 1.0 / phys_hz
     latency = scenario.latency_s
@@ -75,8 +82,12 @@ def simulate(vehicle: VehicleParams, controller: ControllerParams, scenario: Sce
             rows.append(log_row(t, ref, plant.true_state(), cmd, status))
             pending.append((t + latency - 0.5 * dt, cmd))
         while pending and pending[0][0] <= t:
-            cmd = pending.popleft()[1]
-            plant.command_wrench(cmd.thrust_n, cmd.torque_frd_nm)
+            current = pending.popleft()[1]
+            if rate_loop is None:
+                plant.command_wrench(current.thrust_n, current.torque_frd_nm)
+        if rate_loop is not None and current is not None:
+            tq, _ = rate_loop.torque(current.rates_frd_radps, plant.x[10:13], dt, plant.landed)
+            plant.command_wrench(current.thrust_n, tq)
         plant.step()
         if bar is not None and (k + 1) % steps_per_s == 0:
             bar.update(1)
@@ -88,5 +99,5 @@ def simulate(vehicle: VehicleParams, controller: ControllerParams, scenario: Sce
     metrics = {"scenario": names[1], "controller": names[0], "sim_time_s": scenario.duration_s,
                "wall_time_s": wall, "real_time_factor": scenario.duration_s / wall if wall > 0 else math.inf,
                "settle_after_s": scenario.settle_after_s, "physics_rate_hz": phys_hz,
-               "control_rate_hz": ctrl_hz, **m}
+               "control_rate_hz": ctrl_hz, "output": output, **m}
     return SimResult(log, metrics, plant.disturbances.gust_windows())

@@ -67,6 +67,26 @@ class RateController:
         return (out[0], out[1], out[2])
 
 
+class RateLoop:
+    """The autopilot's rate loop as it drives this vehicle: rate setpoint (limited to the
+    MC_*RATE_MAX) → PID → normalised torque → N·m by the vehicle's per-axis maximum."""
+
+    def __init__(self, g: Px4Gains, v: VehicleParams):
+        self.g = g
+        self.pid = RateController(g)
+        self.torque_max = v.torque_max_nm
+
+    def reset(self) -> None:
+        self.pid.reset()
+
+    def torque(self, rates_sp, omega_frd, dt: float, landed: bool = False):
+        """Body torques FRD [N·m] and the limited rate setpoint [rad/s]."""
+        lim = self.g.rate_max_radps
+        sp = tuple(min(max(r, -m), m) for r, m in zip(rates_sp, lim))
+        u = self.pid.update(sp, omega_frd, dt, landed=landed)
+        return frames.denormalize_torque(u, self.torque_max), sp
+
+
 def attitude_rate_setpoint(g: Px4Gains, q, q_sp, yaw_rate_ff: float = 0.0) -> tuple[float, float, float]:
     """Quaternion P attitude control: body-rate setpoint FRD [rad/s], limited per axis."""
     qe = frames.quat_multiply(frames.quat_conjugate(q), q_sp)

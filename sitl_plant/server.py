@@ -37,7 +37,7 @@ from mavlink_bridge.types import AttitudeSetpoint, RateSetpoint, TorqueSetpoint
 
 from .dynamics import derivative, rotor_wrench
 from .plant import Plant
-from .px4_control import PositionController, Px4Gains, RateController, attitude_rate_setpoint
+from .px4_control import PositionController, Px4Gains, RateLoop, attitude_rate_setpoint
 
 FORCE_ARM_MAGIC = 21196.0
 PX4_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255      # v1.14.0, FIRMWARE_VERSION_TYPE_OFFICIAL
@@ -161,7 +161,7 @@ class SitlServer:
         v = plant.vehicle
         self.limits = Limits(v.thrust_max_n, v.torque_max_nm)
         self.gains = gains
-        self.rate_ctrl = RateController(gains)
+        self.rate_loop = RateLoop(gains, v)
         self.pos_ctrl = PositionController(gains, v)
         self.phys_hz = 1.0 / plant.dt
         self.links = [Link("offboard", options.offboard_local_port, options.offboard_remote,
@@ -511,7 +511,7 @@ class SitlServer:
             self.airborne_since_arm = False
             self.air_since = None
             self.landed_since = None
-            self.rate_ctrl.reset()
+            self.rate_loop.reset()
             self.pos_ctrl.reset()
             if not math.isfinite(self.plant.disturbance_t0):
                 self.plant.disturbance_t0 = self.t      # scenario time starts at first arming
@@ -606,7 +606,7 @@ class SitlServer:
         dt = p.dt
         if not self.armed:
             p.command_rotors([p.vehicle.motor_thrust_min_n] * 4)
-            self.rate_ctrl.reset()
+            self.rate_loop.reset()
             self.applied_thrust, self.applied_rates = 0.0, (0.0, 0.0, 0.0)
             return
         s = p.true_state()       # the autopilot's own loops use a perfect estimate
@@ -641,12 +641,9 @@ class SitlServer:
         self.apply_rates(thrust, rates, s, dt)
 
     def apply_rates(self, thrust: float, rates, s, dt: float) -> None:
-        lim = self.gains.rate_max_radps
-        rates = tuple(min(max(r, -m_), m_) for r, m_ in zip(rates, lim))
-        u = self.rate_ctrl.update(rates, s.omega_frd_radps, dt, landed=self.plant.landed)
-        tq = frames.denormalize_torque(u, self.limits.torque_max_nm)
+        tq, sp = self.rate_loop.torque(rates, s.omega_frd_radps, dt, landed=self.plant.landed)
         self.plant.command_wrench(thrust, tq)
-        self.applied_thrust, self.applied_rates = thrust, rates
+        self.applied_thrust, self.applied_rates = thrust, sp
 
     def supervise(self) -> None:
         p = self.plant
@@ -660,8 +657,9 @@ class SitlServer:
             elif self.t - self.air_since >= 1.0:
                 self.airborne_since_arm = True
             self.landed_since = None
-        elif self.airborne_since_arm:
+        else:
             self.air_since = None
+        if p.landed and self.airborne_since_arm:
             if self.landed_since is None:
                 self.landed_since = self.t
                 self.statustext(m.MAV_SEVERITY_INFO, "Landing detected")
