@@ -13,6 +13,7 @@ stops commanding, says so and exits non-zero (the autopilot's failsafe takes ove
 from __future__ import annotations
 
 import math
+import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,7 +89,12 @@ class OffboardNode:
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)
         if options.tlog is not None:
-            self.conn.setup_logfile(str(options.tlog))
+            # .tlog: both directions, each message behind its 64-bit µs timestamp (as QGC
+            # writes); pymavlink's UDP link does not log what it receives, so ``_recv`` does
+            self.tlog = open(options.tlog, "wb")
+            self.conn.mav.set_send_callback(self._log)
+        else:
+            self.tlog = None
         self.target = None
         self.assembler = StateAssembler()
         self.rows: list[list[float]] = []
@@ -117,8 +123,8 @@ class OffboardNode:
         deadline = time.monotonic() + self.opt.heartbeat_timeout_s
         while time.monotonic() < deadline:
             self.send_heartbeat()
-            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
-            if msg is not None and msg.autopilot != m.MAV_AUTOPILOT_INVALID:
+            msg = self._recv(0.2)
+            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != m.MAV_AUTOPILOT_INVALID:
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
                 self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
                          f"({'PX4' if msg.autopilot == m.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
@@ -164,7 +170,7 @@ class OffboardNode:
                 if cmd.tries >= self.opt.ack_retries:
                     raise OffboardError(f"{cmd.name}: no COMMAND_ACK after {cmd.tries} tries")
                 self.send_command(cmd)
-            msg = self.conn.recv_match(blocking=True, timeout=0.05)
+            msg = self._recv(0.05)
             now = time.monotonic()
             if msg is None:
                 if now - last_new_state > self.opt.stale_timeout_s and self.assembler.last_stamp_ms is not None:
@@ -256,7 +262,20 @@ class OffboardNode:
     def _idle(self):
         return 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
 
+    def _log(self, msg) -> None:
+        if self.tlog is not None and msg.get_type() != "BAD_DATA":
+            self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + msg.get_msgbuf())
+
+    def _recv(self, timeout: float):
+        msg = self.conn.recv_match(blocking=True, timeout=timeout)
+        if msg is not None:
+            self._log(msg)
+        return msg
+
     def close(self) -> None:
+        if self.tlog is not None:
+            self.tlog.close()
+            self.tlog = None
         try:
             self.conn.close()
         except OSError:

@@ -110,6 +110,7 @@ class Link:
                  phys_hz: float, signing_key: bytes | None):
         self.name = name
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)   # bursts are not lost
         self.sock.bind(("127.0.0.1" if remote and remote[0].startswith("127.") else "0.0.0.0", local_port))
         self.sock.setblocking(False)
         self.remote = remote
@@ -203,6 +204,7 @@ class SitlServer:
         self._hb_wall = 0.0
         self._hb_step = -10**9
         self._last_reject_report = (0.0, 0)
+        self._after_ack: list = []
         self.stop = False
 
     # ------------------------------------------------------------------ helpers
@@ -389,7 +391,7 @@ class SitlServer:
         if leftover:
             c.malformed += 1
         link.reset_parser()
-        good = False
+        peer = False
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 reason = getattr(msg, "reason", "")
@@ -401,10 +403,10 @@ class SitlServer:
                     c.malformed += 1
                 continue
             c.rx_messages += 1
-            good = True
-            self.on_message(link, msg)
-        if good:
-            link.remote = addr            # answer whoever writes to us
+            if self.on_message(link, msg) and msg.get_type() == "HEARTBEAT":
+                peer = True
+        if peer:
+            link.remote = addr     # answer the peer that announces itself with a HEARTBEAT
         self.report_rejects()
 
     def targets_us(self, msg) -> bool:
@@ -412,34 +414,32 @@ class SitlServer:
         tc = getattr(msg, "target_component", 0)
         return ts in (0, self.opt.system_id) and tc in (0, self.opt.component_id)
 
-    def on_message(self, link: Link, msg) -> None:
+    def on_message(self, link: Link, msg) -> bool:
+        """Handle one parsed message; False if it was rejected (counted)."""
         kind = msg.get_type()
         if kind in ("HEARTBEAT", "SYSTEM_TIME", "TIMESYNC", "PARAM_REQUEST_LIST", "PING"):
-            return
+            return True
         if not self.targets_us(msg):
             self.count.wrong_target += 1
-            return
+            return False
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self.count.commands += 1
-            self.on_command(link, msg)
-        elif kind == "SET_ACTUATOR_CONTROL_TARGET":
-            try:
-                sp = decode_torque_setpoint(msg, self.limits)
-            except InvalidMessage as e:
-                self.count.invalid_field += 1
-                self.log(f"[sitl] dropped: {e}")
-                return
-            self.on_setpoint(sp, msg.time_usec // 1000)
+            return self.on_command(link, msg)
+        if kind == "SET_ACTUATOR_CONTROL_TARGET":
+            decode, stamp_ms = decode_torque_setpoint, msg.time_usec // 1000
         elif kind == "SET_ATTITUDE_TARGET":
-            try:
-                sp = decode_attitude_target(msg, self.limits)
-            except InvalidMessage as e:
-                self.count.invalid_field += 1
-                self.log(f"[sitl] dropped: {e}")
-                return
-            self.on_setpoint(sp, msg.time_boot_ms)
+            decode, stamp_ms = decode_attitude_target, msg.time_boot_ms
         else:
             self.count.unknown_message += 1
+            return False
+        try:
+            sp = decode(msg, self.limits)
+        except InvalidMessage as e:
+            self.count.invalid_field += 1
+            self.log(f"[sitl] dropped: {e}")
+            return False
+        self.on_setpoint(sp, stamp_ms)
+        return True
 
     def on_setpoint(self, sp, stamp_ms: int) -> None:
         self.setpoint_rx_t = self.t
@@ -473,7 +473,7 @@ class SitlServer:
     def ack(self, link: Link, command: int, result: int) -> None:
         link.send(link.mav.command_ack_encode(command, result, 0, 0, 0, 0))
 
-    def on_command(self, link: Link, msg) -> None:
+    def on_command(self, link: Link, msg) -> bool:
         cmd = msg.command
         if msg.get_type() == "COMMAND_INT":
             params = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
@@ -489,8 +489,13 @@ class SitlServer:
         }.get(cmd)
         if handler is None:
             self.ack(link, cmd, m.MAV_RESULT_UNSUPPORTED)
-            return
+            return True
+        self._after_ack = []
+        invalid_before = self.count.invalid_field
         self.ack(link, cmd, handler(params))
+        for msg in self._after_ack:
+            link.send(msg)
+        return self.count.invalid_field == invalid_before
 
     def cmd_arm(self, p) -> int:
         arm = p[0]
@@ -577,7 +582,10 @@ class SitlServer:
 
     def cmd_message_interval(self, link: Link, p) -> int:
         mid, interval_us = p[0], p[1]
-        if not (math.isfinite(mid) and math.isfinite(interval_us)) or int(mid) not in STREAMABLE:
+        if not (math.isfinite(mid) and math.isfinite(interval_us)):
+            self.count.invalid_field += 1
+            return m.MAV_RESULT_DENIED
+        if int(mid) not in STREAMABLE:
             return m.MAV_RESULT_DENIED
         mid = int(mid)
         if interval_us == 0:
@@ -593,10 +601,12 @@ class SitlServer:
 
     def cmd_request_message(self, link: Link, p) -> int:
         mid = p[0]
-        if not math.isfinite(mid) or int(mid) not in REQUESTABLE:
+        if not math.isfinite(mid):
+            self.count.invalid_field += 1
             return m.MAV_RESULT_DENIED
-        for msg in self.stream_msgs(link, int(mid)):
-            link.send(msg)
+        if int(mid) not in REQUESTABLE:
+            return m.MAV_RESULT_DENIED
+        self._after_ack.extend(self.stream_msgs(link, int(mid)))     # ACK first, as PX4
         return m.MAV_RESULT_ACCEPTED
 
     # ------------------------------------------------------------------ flight

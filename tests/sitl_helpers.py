@@ -1,0 +1,119 @@
+"""Helpers for tests that run the SITL as a separate process on loopback UDP."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Sitl:
+    """``gvac sitl`` in its own process; ``port`` is where it sends the offboard link,
+    ``gcs_port`` the ground-station link."""
+
+    def __init__(self, tmp: Path, *extra: str, lockstep: bool = False, scenario: str = "paper"):
+        self.port, self.gcs_port = free_port(), free_port()
+        self.stats_path = tmp / f"sitl_stats_{self.port}.json"
+        self.log_path = tmp / f"sitl_{self.port}.log"
+        cmd = [sys.executable, "-m", "gvac.cli", "sitl", "--lockstep" if lockstep else "--realtime",
+               "--scenario", scenario, "--offboard", f"127.0.0.1:{self.port}", "--offboard-local-port", "0",
+               "--gcs", f"127.0.0.1:{self.gcs_port}", "--gcs-local-port", "0",
+               "--stats-out", str(self.stats_path), *extra]
+        self.log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self) -> dict:
+        if self.alive():
+            self.proc.send_signal(signal.SIGTERM)
+            self.proc.wait(timeout=10)
+        self.log.close()
+        assert self.proc.returncode == 0, self.log_path.read_text()
+        return json.loads(self.stats_path.read_text())
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.alive():
+            self.proc.kill()
+            self.proc.wait()
+        if not self.log.closed:
+            self.log.close()
+
+
+def listen(port: int, source_system: int = 245, source_component: int = 190):
+    """A plain pymavlink client listening where the SITL sends (like QGC or MAVSDK)."""
+    return mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=source_system,
+                                      source_component=source_component, dialect="common")
+
+
+def wait_msg(conn, kind, cond=lambda m: True, timeout: float = 10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type=kind, blocking=True, timeout=0.1)
+        if m is not None and cond(m):
+            return m
+    raise AssertionError(f"no {kind} satisfying the condition within {timeout} s")
+
+
+def fresh(conn, kind, timeout: float = 5.0):
+    """The next ``kind`` after everything already queued has been read (the current value)."""
+    while conn.recv_match(blocking=False) is not None:
+        pass
+    return wait_msg(conn, kind, timeout=timeout)
+
+
+SEND_LOCK = threading.Lock()
+
+
+def command(conn, cmd: int, *params: float, timeout: float = 3.0):
+    """COMMAND_LONG to the vehicle; returns its COMMAND_ACK (other messages stay readable in
+    ``conn.messages``, e.g. the STATUSTEXT with a reason)."""
+    p = list(params) + [0.0] * (7 - len(params))
+    with SEND_LOCK:
+        conn.mav.command_long_send(1, 1, cmd, 0, *p)
+    return wait_msg(conn, "COMMAND_ACK", lambda m: m.command == cmd, timeout)
+
+
+class RateStreamer(threading.Thread):
+    """What an offboard client does: SET_ATTITUDE_TARGET body rates + thrust at 50 Hz, in the
+    background, while the main thread sends commands. ``set`` changes the setpoint."""
+
+    def __init__(self, conn, thrust=0.0, rates=(0.0, 0.0, 0.0)):
+        super().__init__(daemon=True)
+        self.conn = conn
+        self.sp = (thrust, rates)
+        self.running = True
+
+    def set(self, thrust, rates=(0.0, 0.0, 0.0)):
+        self.sp = (thrust, tuple(rates))
+
+    def run(self):
+        while self.running:
+            thrust, rates = self.sp
+            with SEND_LOCK:
+                self.conn.mav.set_attitude_target_send(0, 1, 1, 128, [1, 0, 0, 0], *rates, thrust)
+            time.sleep(0.02)
+
+    def stop(self):
+        self.running = False
+        self.join(timeout=1)

@@ -1,0 +1,170 @@
+"""The controller and the SITL as separate processes over real UDP (issue 3 §5)."""
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from gvac import config
+from gvac.metrics import LOG_COLUMNS, read_log_csv
+from gvac.sim import simulate
+from sitl_helpers import ROOT, Sitl, fresh, listen, mavutil, wait_msg
+
+m = mavutil.mavlink
+COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
+ANGLES = ("roll", "pitch", "yaw")
+
+
+def gvac(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "gvac.cli", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def max_err(log, c, t0):
+    t = log[:, COL["t"]]
+    return float(np.max(np.abs(log[t >= t0, COL[f"err_{c}"]])))
+
+
+@pytest.fixture(scope="module")
+def lockstep_torque(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fly_torque")
+    r = gvac("fly", "--lockstep", "--output", "torque", "--scenario", "paper", "--controller", "tuned",
+             "--port", "0", "--out", str(out))
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out
+
+
+def test_lockstep_torque_flight_meets_the_core_bounds(lockstep_torque):
+    log = read_log_csv(lockstep_torque / "log.csv")
+    assert max_err(log, "z", 10.0) <= 1e-3
+    for c in ANGLES:
+        assert max_err(log, c, 10.0) <= 5e-3
+    met = json.loads((lockstep_torque / "metrics.json").read_text())
+    for c in ("z", *ANGLES):
+        assert met["channels"][c]["rmse_last_third"] <= met["channels"][c]["rmse_middle_third"]
+    tr = met["transport"]
+    assert tr["mode"] == "lockstep" and tr["output"] == "torque"
+    assert tr["cycles"] >= 7500 and tr["late_or_missing_setpoints"] == 0
+    assert 0.0 < tr["latency_ms_p50"] <= tr["latency_ms_p99"]
+    assert (lockstep_torque / "tracking.png").stat().st_size > 10000
+
+
+def test_lockstep_trajectory_over_udp_matches_the_in_process_run(lockstep_torque, vehicle, tuned):
+    """Same law, same plant, same step order: what differs is float32 on the wire."""
+    udp = read_log_csv(lockstep_torque / "log.csv")
+    ref = simulate(vehicle, tuned, config.load("scenario", "paper")).log
+    assert udp.shape == ref.shape
+    assert np.max(np.abs(udp[:, COL["t"]] - ref[:, COL["t"]])) < 1e-9
+    assert np.max(np.abs(udp[:, COL["state_z"]] - ref[:, COL["state_z"]])) <= 1e-4
+    for c in ANGLES:
+        assert np.max(np.abs(udp[:, COL[f"state_{c}"]] - ref[:, COL[f"state_{c}"]])) <= 1e-4
+
+
+def test_the_tlog_is_readable_by_pymavlink(lockstep_torque):
+    mlog = mavutil.mavlink_connection(str(lockstep_torque / "flight.tlog"))
+    kinds = set()
+    n = 0
+    while True:
+        msg = mlog.recv_match()
+        if msg is None:
+            break
+        kinds.add(msg.get_type())
+        n += 1
+    # both directions: telemetry and ACKs in, setpoints and commands out
+    assert {"HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "COMMAND_ACK",
+            "SET_ACTUATOR_CONTROL_TARGET", "COMMAND_LONG"} <= kinds
+    assert n > 15000
+    r = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "COMMAND_ACK",
+                        str(lockstep_torque / "flight.tlog")], capture_output=True, text=True)
+    assert r.returncode == 0 and "COMMAND_ACK" in r.stdout
+
+
+def test_lockstep_rates_flight_through_px4_default_inner_loops(tmp_path):
+    r = gvac("fly", "--lockstep", "--output", "rates", "--scenario", "paper", "--port", "0", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stdout + r.stderr
+    met = json.loads((tmp_path / "metrics.json").read_text())
+    assert met["controller"] == "tuned-rates" and met["transport"]["output"] == "rates"
+    log = read_log_csv(tmp_path / "log.csv")
+    assert max_err(log, "z", 10.0) <= 5e-3
+    for c in ANGLES:
+        assert max_err(log, c, 10.0) <= 2e-2
+
+
+def test_real_time_flight_of_ten_seconds(tmp_path):
+    scen = tmp_path / "ten.yaml"
+    scen.write_text("duration_s: 10.0\nsettle_after_s: 5.0\n")
+    r = gvac("fly", "--realtime", "--output", "torque", "--scenario", str(scen), "--port", "0",
+             "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    met = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    for c in ("z", *ANGLES):
+        assert met["channels"][c]["max_abs_after_settle"] <= 2e-2, c
+    tr = met["transport"]
+    assert tr["mode"] == "realtime"
+    assert tr["cycles"] >= 2400                       # 250 Hz for 10 s, a few may be late
+    assert tr["late_or_missing_setpoints"] <= 0.05 * tr["cycles"]
+    assert 0.0 < tr["latency_ms_p50"] <= tr["latency_ms_p99"] < 50.0
+    assert tr["real_time_factor"] == pytest.approx(1.0, abs=0.1)
+
+
+def test_controller_killed_mid_flight_fails_safe(tmp_path):
+    with Sitl(tmp_path) as sitl:
+        gcs = listen(sitl.gcs_port)
+        wait_msg(gcs, "HEARTBEAT")
+        ctl = subprocess.Popen([sys.executable, "-m", "gvac.cli", "offboard", "--connect",
+                                f"udpin:127.0.0.1:{sitl.port}", "--out", str(tmp_path / "o")],
+                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            for line in ctl.stdout:
+                if "flying the scenario" in line:
+                    break
+            time.sleep(4.0)
+            t_kill = fresh(gcs, "ATTITUDE").time_boot_ms / 1000.0
+            ctl.send_signal(signal.SIGKILL)
+            ctl.wait()
+        finally:
+            if ctl.poll() is None:
+                ctl.kill()
+        # the announcement: STATUSTEXT and a CRITICAL heartbeat in AUTO.LOITER (hold)
+        t_text = None
+        t_last = t_kill
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and t_text is None:
+            msg = gcs.recv_match(blocking=True, timeout=0.1)
+            if msg is None:
+                continue
+            if msg.get_type() == "ATTITUDE":
+                t_last = msg.time_boot_ms / 1000.0
+            if msg.get_type() == "STATUSTEXT" and "Failsafe" in msg.text:
+                t_text = t_last
+        assert t_text is not None
+        assert t_text - t_kill <= 1.0 + 0.2 + 0.05      # loss timeout + 0.2 s (+ one 20 Hz sample)
+        hb = wait_msg(gcs, "HEARTBEAT", lambda h: h.system_status == m.MAV_STATE_CRITICAL, timeout=2)
+        assert hb.custom_mode == (4 << 16) | (3 << 24)   # AUTO.LOITER
+        z_hold = fresh(gcs, "LOCAL_POSITION_NED").z
+        assert z_hold < -0.5                             # still up there, holding
+        hb = wait_msg(gcs, "HEARTBEAT", lambda h: h.custom_mode == (4 << 16) | (6 << 24), timeout=5)
+        wait_msg(gcs, "HEARTBEAT", lambda h: not h.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED, timeout=15)
+        assert fresh(gcs, "LOCAL_POSITION_NED").z == pytest.approx(0.0, abs=0.01)
+        stats = sitl.stop()
+    assert not stats["armed"] and stats["rejected"] == 0
+
+
+def test_controller_stops_and_exits_non_zero_on_stale_telemetry(tmp_path):
+    sitl = Sitl(tmp_path)
+    with sitl:
+        ctl = subprocess.Popen([sys.executable, "-m", "gvac.cli", "offboard", "--connect",
+                                f"udpin:127.0.0.1:{sitl.port}", "--out", str(tmp_path / "o")],
+                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for line in ctl.stdout:
+            if "flying the scenario" in line:
+                break
+        time.sleep(1.0)
+        sitl.proc.kill()                                 # the autopilot link dies
+        out, err = ctl.communicate(timeout=10)
+    assert ctl.returncode == 3
+    assert "telemetry stale" in err and "stopped commanding" in err
