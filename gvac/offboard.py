@@ -15,12 +15,13 @@ from __future__ import annotations
 import math
 import struct
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import LinkError, connect, mavlink2 as m
+from mavlink_bridge.link import LinkError, connect, mavlink2 as m, receive
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)
@@ -33,6 +34,9 @@ from .metrics import compute_metrics, log_row
 from .params import ControllerParams
 from .scenario import reference_at, vehicle_model
 
+# what this process reads; other telemetry is logged, not decoded
+WANTED = frozenset({m.MAVLINK_MSG_ID_HEARTBEAT, m.MAVLINK_MSG_ID_COMMAND_ACK, m.MAVLINK_MSG_ID_STATUSTEXT,
+                    m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
 RESULT_NAMES = {v: k for k, v in vars(m).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
 
@@ -97,6 +101,7 @@ class OffboardNode:
             self.tlog = None
         self.target = None
         self.assembler = StateAssembler()
+        self._inbox: deque = deque()
         self.rows: list[list[float]] = []
         self.last_setpoint = None
         self.last_text = ""
@@ -266,10 +271,18 @@ class OffboardNode:
         if self.tlog is not None and msg.get_type() != "BAD_DATA":
             self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + msg.get_msgbuf())
 
+    def _log_raw(self, data: bytes) -> None:
+        if self.tlog is not None:
+            self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + data)
+
     def _recv(self, timeout: float):
-        msg = self.conn.recv_match(blocking=True, timeout=timeout)
-        if msg is not None:
-            self._log(msg)
+        """The next message (or None after ``timeout``), logged to the .tlog."""
+        if not self._inbox:
+            self._inbox.extend(receive(self.conn, timeout, WANTED, self._log_raw))
+            if not self._inbox:
+                return None
+        msg = self._inbox.popleft()
+        self._log(msg)
         return msg
 
     def close(self) -> None:

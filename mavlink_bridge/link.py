@@ -116,3 +116,53 @@ class LinkMonitor:
 
     def silence_s(self) -> float:
         return float("inf") if self.last_heard is None else self.clock() - self.last_heard
+
+
+def _single_frame_id(data: bytes) -> int | None:
+    """The message id of a datagram that holds exactly one MAVLink 2 frame, else None."""
+    if len(data) < 12 or data[0] != 0xFD:
+        return None
+    length = 12 + data[1] + (13 if data[2] & 0x01 else 0)
+    if length != len(data):
+        return None
+    return data[7] | (data[8] << 8) | (data[9] << 16)
+
+
+def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None) -> list:
+    """The messages that arrive within ``timeout`` [s] (at least one datagram's worth, or none).
+
+    On UDP this reads the socket and parses each datagram directly (pymavlink's recv_match
+    costs several times more per message, which matters in lockstep); on other transports
+    it falls back to recv_match. BAD_DATA is returned too, for the caller to count.
+    With ``wanted`` (message ids), a datagram that is one frame of another id is not decoded:
+    its bytes go to ``skipped(data)`` (e.g. straight into a .tlog) instead.
+    """
+    import select as _select
+
+    if isinstance(conn, mavutil.mavudp):
+        ready, _, _ = _select.select([conn.port], [], [], max(0.0, timeout))
+        if not ready:
+            return []
+        out = []
+        for _ in range(64):
+            data = conn.recv()            # also records the sender, for udpin replies
+            if not data:
+                break
+            if wanted is not None:
+                mid = _single_frame_id(data)
+                if mid is not None and mid not in wanted:
+                    if skipped is not None:
+                        skipped(data)
+                    continue
+            msgs = conn.mav.parse_buffer(data)
+            if msgs:
+                out.extend(msgs)
+            try:
+                ready, _, _ = _select.select([conn.port], [], [], 0.0)
+            except OSError:
+                break
+            if not ready:
+                break
+        return out
+    msg = conn.recv_match(blocking=True, timeout=timeout)
+    return [] if msg is None else [msg]

@@ -57,6 +57,8 @@ GCS_STREAMS = {
     m.MAVLINK_MSG_ID_HOME_POSITION: 0.5, m.MAVLINK_MSG_ID_ATTITUDE_TARGET: 5.0,
 }
 STREAMABLE = set(OFFBOARD_STREAMS)
+STATE_MSGS = {m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0, m.MAVLINK_MSG_ID_ATTITUDE: 1,
+              m.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 2}     # index in encode_state's list
 REQUESTABLE = STREAMABLE | {m.MAVLINK_MSG_ID_AUTOPILOT_VERSION, m.MAVLINK_MSG_ID_HEARTBEAT,
                             m.MAVLINK_MSG_ID_STATUSTEXT}
 
@@ -120,6 +122,7 @@ class Link:
         self.phys_hz = phys_hz
         self.intervals: dict[int, int] = {}        # msg id → interval in physics steps
         self.next_due: dict[int, int] = {}
+        self.earliest = 1 << 62                    # the smallest next_due: nothing before it
         self.defaults = dict(streams)
         for mid, hz in streams.items():
             self.set_rate(mid, hz, 0)
@@ -128,9 +131,11 @@ class Link:
         if hz <= 0.0:
             self.intervals.pop(msg_id, None)
             self.next_due.pop(msg_id, None)
+            self.earliest = min(self.next_due.values(), default=1 << 62)
             return
         self.intervals[msg_id] = max(1, int(round(self.phys_hz / hz)))
         self.next_due[msg_id] = now_step
+        self.earliest = min(self.next_due.values())
 
     def send(self, msg) -> None:
         if self.remote is None:
@@ -187,7 +192,8 @@ class SitlServer:
         self.setpoint = None
         self.setpoint_rx_t: float | None = None      # sim time of the latest setpoint
         self.applied_rates = (0.0, 0.0, 0.0)
-        self.applied_q = (1.0, 0.0, 0.0, 0.0)
+        self.applied_q: tuple | None = None
+        self._mixed = None
         self.applied_thrust = 0.0
         # lockstep and latency bookkeeping
         self.partner_seen = False
@@ -205,6 +211,8 @@ class SitlServer:
         self._hb_step = -10**9
         self._last_reject_report = (0.0, 0)
         self._after_ack: list = []
+        self._state_msgs_key = None
+        self._state_msgs: list = []
         self.stop = False
 
     # ------------------------------------------------------------------ helpers
@@ -241,6 +249,15 @@ class SitlServer:
     def stream_live(self) -> bool:
         return self.setpoint_rx_t is not None and self.t - self.setpoint_rx_t <= self.opt.stream_live_s
 
+    def state_msgs(self, mav) -> list:
+        """ATTITUDE_QUATERNION, ATTITUDE, LOCAL_POSITION_NED of the current measurement,
+        encoded once per step and codec."""
+        key = (self.plant.steps, id(mav))
+        if self._state_msgs_key != key:
+            self._state_msgs = encode_state(mav, self.measurement())
+            self._state_msgs_key = key
+        return self._state_msgs
+
     def measurement(self):
         if self._meas_cache is None or self._meas_cache.time_s != self.t:
             self._meas_cache = self.plant.measure()
@@ -267,12 +284,8 @@ class SitlServer:
     def stream_msgs(self, link: Link, mid: int) -> list:
         mav, p = link.mav, self.plant
         t_ms = self.time_ms()
-        if mid == m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            return [encode_state(mav, self.measurement())[0]]
-        if mid == m.MAVLINK_MSG_ID_ATTITUDE:
-            return [encode_state(mav, self.measurement())[1]]
-        if mid == m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            return [encode_state(mav, self.measurement())[2]]
+        if mid in STATE_MSGS:
+            return [self.state_msgs(mav)[STATE_MSGS[mid]]]
         if mid == m.MAVLINK_MSG_ID_HIGHRES_IMU:
             s = self.measurement()
             w = rotor_wrench(p.c, p.motors)
@@ -301,7 +314,8 @@ class SitlServer:
             return [mav.home_position_encode(lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                              0.0, 0.0, 0.0, int(p.t * 1e6))]
         if mid == m.MAVLINK_MSG_ID_ATTITUDE_TARGET:
-            return [mav.attitude_target_encode(t_ms, 0, list(self.applied_q), *self.applied_rates,
+            q = self.applied_q if self.applied_q is not None else self.measurement().q_ned_frd
+            return [mav.attitude_target_encode(t_ms, 0, list(q), *self.applied_rates,
                                                frames.normalize_thrust(self.applied_thrust,
                                                                        self.limits.thrust_max_n))]
         if mid == m.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
@@ -330,6 +344,8 @@ class SitlServer:
         step = self.plant.steps
         sampled = False
         for link in self.links:
+            if step < link.earliest:
+                continue
             # the lockstep sample (ATTITUDE_QUATERNION) goes last, after the position of the
             # same instant, so a client that triggers on it has both
             for mid, due in sorted(link.next_due.items(), key=_sample_last):
@@ -340,6 +356,7 @@ class SitlServer:
                 link.next_due[mid] = max(due + link.intervals[mid], step + 1)
                 if link is self.links[0] and mid == m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
                     sampled = True
+            link.earliest = min(link.next_due.values(), default=1 << 62)
         if sampled:
             self.note_sample()
         if step - self._hb_step >= self.phys_hz or time.monotonic() - self._hb_wall >= 1.0:
@@ -619,14 +636,19 @@ class SitlServer:
             self.rate_loop.reset()
             self.applied_thrust, self.applied_rates = 0.0, (0.0, 0.0, 0.0)
             return
-        s = p.true_state()       # the autopilot's own loops use a perfect estimate
-        if self.mode == (MAIN_OFFBOARD, 0) and self.setpoint is not None:
+        offboard = self.mode == (MAIN_OFFBOARD, 0) and self.setpoint is not None
+        if offboard and isinstance(self.setpoint, TorqueSetpoint):
             sp = self.setpoint
-            if isinstance(sp, TorqueSetpoint):
+            if sp is not self._mixed:          # held between setpoints: mix once
                 p.command_wrench(sp.thrust_n, sp.torque_frd_nm)
+                self._mixed = sp
                 self.applied_thrust, self.applied_rates = sp.thrust_n, (0.0, 0.0, 0.0)
-                self.applied_q = s.q_ned_frd
-                return
+                self.applied_q = None          # none: the vehicle's own attitude
+            return
+        self._mixed = None
+        s = p.true_state()       # the autopilot's own loops use a perfect estimate
+        if offboard:
+            sp = self.setpoint
             if isinstance(sp, AttitudeSetpoint):
                 rates = attitude_rate_setpoint(self.gains, s.q_ned_frd, sp.q_ned_frd, sp.yaw_rate_radps)
                 self.applied_q = sp.q_ned_frd
@@ -719,7 +741,8 @@ class SitlServer:
                 self.wait_started = time.monotonic()
                 return
             self.physics_step()
-            self.poll(0.0)
+            if self.plant.steps % 10 == 0:      # commands also get in between samples
+                self.poll(0.0)
             return
         self.poll(0.05)
         if self.waiting_ms is None:
