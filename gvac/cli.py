@@ -166,6 +166,18 @@ def cmd_offboard(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from .bench import BenchOptions, run
+
+    docs = None if args.docs == "none" else Path(args.docs)
+    argv_text = "gvac bench " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else "gvac bench"
+    data = run(BenchOptions(Path(args.out), args.quick, docs, not args.no_progress), argv_text)
+    print((Path(args.out) / "BENCH.md").read_text().split("## Compute")[0])
+    print(f"wrote {args.out}/bench.json, {args.out}/BENCH.md, {args.out}/errors_*.png"
+          + ("" if args.quick or docs is None else f" and {docs}"))
+    return 0 if data["results"] else 1
+
+
 def cmd_fly(args) -> int:
     from .fly import fly
     return fly(args)
@@ -215,6 +227,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None, metavar="FILE")
     p.add_argument("--out", default="out/offboard")
     p.set_defaults(func=cmd_offboard)
+
+    p = sub.add_parser("bench", help="every controller on every scenario, in process: figures and a report")
+    p.add_argument("--out", default="out/bench")
+    p.add_argument("--quick", action="store_true", help="3 scenarios instead of 9 (under 2 minutes)")
+    p.add_argument("--docs", default="docs/benchmarks.md", metavar="FILE|none",
+                   help="the full run also writes its report here (default: docs/benchmarks.md)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("fly", help="the main job: SITL and offboard controller as two processes over UDP")
     _add_common(p)

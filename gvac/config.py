@@ -7,7 +7,8 @@ and the reason (``ConfigError``), and builds nothing in that case.
 A name (``paper``) resolves to ``config/<kind>/<name>.yaml``; anything with a path
 separator or a ``.yaml``/``.yml`` suffix is read as a path.
 
-Controller files may hold a ``defaults`` channel mapping merged under each of
+Any file may start from a preset with ``extends: NAME`` and override keys of it (mappings are
+merged key by key). Controller files may hold a ``defaults`` channel mapping merged under each of
 ``altitude``, ``roll``, ``pitch``, ``yaw``; inside a channel, ``gain`` is merged under each
 of ``gain_v1``, ``gain_zeta1``, ``gain_v2``, ``gain_zeta2``.
 """
@@ -84,19 +85,48 @@ def load(kind: str, name_or_path: str | Path):
     if not path.is_file():
         avail = sorted(p.stem for p in (CONFIG_DIR / kind).glob("*.yaml"))
         raise ConfigError(f"{path}: no such {kind} file (presets: {', '.join(avail) or 'none'})")
+    data = _read_with_extends(kind, path, ())
+    return build(kind, data, str(path))
+
+
+def _read_yaml(path: Path) -> dict:
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: not valid YAML: {str(e).splitlines()[0]}") from None
-    return build(kind, data, str(path))
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level: expected a mapping, got {type(data).__name__}")
+    return data
+
+
+def _read_with_extends(kind: str, path: Path, seen: tuple) -> dict:
+    """A file's mapping, merged over the preset it names with ``extends:`` (recursively)."""
+    data = _read_yaml(path)
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data
+    base = resolve(kind, base_name)
+    if not isinstance(base_name, str) or not base.is_file():
+        raise ConfigError(f"{path}: extends: no such {kind} preset {base_name!r}")
+    if base.resolve() in seen or base.resolve() == path.resolve():
+        raise ConfigError(f"{path}: extends: {base_name!r} extends itself")
+    return _merge(_read_with_extends(kind, base, seen + (path.resolve(),)), data)
 
 
 def build(kind: str, data, source: str = "<dict>"):
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: top level: expected a mapping, got {type(data).__name__}")
+    root = ROOT_TYPES[kind]
     if kind == "controller":
-        data = _merge_controller(data, source)
-    return _build(ROOT_TYPES[kind], data, source, "")
+        from .controllers import KINDS as CONTROLLER_KINDS
+        data = dict(data)
+        ckind = data.pop("kind", "gvac")
+        if ckind not in CONTROLLER_KINDS:
+            raise ConfigError(f"{source}: kind: must be one of {', '.join(CONTROLLER_KINDS)}, got {ckind!r}")
+        root = CONTROLLER_KINDS[ckind]
+        if ckind == "gvac":
+            data = _merge_controller(data, source)
+    return _build(root, data, source, "")
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -20,11 +20,14 @@ CHANNELS = ("z", "roll", "pitch", "yaw")
 
 @dataclass(frozen=True)
 class Reference:
-    """Altitude Z (up) [m] and ZYX Euler angles [rad], with their rates."""
+    """Altitude Z (up) [m] and ZYX Euler angles [rad], with their rates (and accelerations,
+    which GVAC does not use; the geometric baseline does)."""
     altitude_m: float
     altitude_rate_mps: float
     euler_rad: tuple[float, float, float]
     euler_rate_radps: tuple[float, float, float]
+    altitude_acc_mps2: float = 0.0
+    euler_acc_radps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

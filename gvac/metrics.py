@@ -19,6 +19,7 @@ LOG_COLUMNS = (
     + ["cmd_p_radps", "cmd_q_radps", "cmd_r_radps"]
     + [f"{k}_{c}" for c in CHANNELS for k in ("v1", "v2", "zeta1", "zeta2", "theta_hat", "eps_hat")]
     + ["delta", "saturated"]
+    + [f"sat_{c}" for c in CHANNELS]
 )
 
 
@@ -35,6 +36,7 @@ def log_row(t, ref, true_state, cmd, status) -> list[float]:
     for c in status.channels:
         row += [c.v1, c.v2, c.zeta1, c.zeta2, c.theta_hat, c.eps_hat]
     row += [status.delta, 1.0 if status.saturated else 0.0]
+    row += [1.0 if c.saturated else 0.0 for c in status.channels]
     return row
 
 

@@ -29,7 +29,7 @@ from mavlink_bridge.types import RateSetpoint, TorqueSetpoint, VehicleState
 from sitl_plant.params import VehicleParams
 
 from .config import ScenarioParams
-from .controller import QuadrotorController
+from .controllers import make_controller
 from .metrics import compute_metrics, log_row
 from .params import ControllerParams
 from .scenario import reference_at, vehicle_model
@@ -88,7 +88,7 @@ class OffboardNode:
         self.scenario = scenario
         self.control_rate_hz = control_rate_hz
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
-        self.ctrl = QuadrotorController(controller, vehicle_model(vehicle), options.output)
+        self.ctrl = make_controller(controller, vehicle_model(vehicle), options.output)
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)

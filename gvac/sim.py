@@ -19,7 +19,7 @@ from sitl_plant.plant import Plant
 from sitl_plant.px4_control import Px4Gains, RateLoop
 
 from .config import ScenarioParams
-from .controller import QuadrotorController
+from .controllers import make_controller
 from .metrics import compute_metrics, log_row
 from .params import ControllerParams
 from .scenario import reference_at, vehicle_model
@@ -59,7 +59,7 @@ def simulate(vehicle: VehicleParams, controller: ControllerParams, scenario: Sce
     ctrl_hz = control_rate_hz or scenario.control_rate_hz
     ratio = steps_per_control(phys_hz, ctrl_hz)
     plant = make_plant(vehicle, scenario, phys_hz)
-    ctrl = QuadrotorController(controller, vehicle_model(vehicle), output)
+    ctrl = make_controller(controller, vehicle_model(vehicle), output)
     rate_loop = RateLoop(Px4Gains(), plant.vehicle) if output == "rates" else None
     current = None
     n_steps = int(round(scenario.duration_s * phys_hz))

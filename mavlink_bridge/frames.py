@@ -166,3 +166,23 @@ def rotmat_to_quat(R) -> Quat:
 
 def quat_conjugate(q: Quat) -> Quat:
     return (q[0], -q[1], -q[2], -q[3])
+
+
+def euler_to_rotmat(roll_rad: float, pitch_rad: float, yaw_rad: float):
+    """ZYX Euler angles → R_ned_frd (row-major)."""
+    return quat_to_rotmat(euler_to_quat(roll_rad, pitch_rad, yaw_rad))
+
+
+def euler_motion_to_body(euler_rad: Vec3, euler_rates_radps: Vec3, euler_acc_radps2: Vec3) -> tuple[Vec3, Vec3]:
+    """Euler angles, rates and accelerations → body rates Ω = W⁻¹η̇ [rad/s] and body angular
+    acceleration Ω̇ = W⁻¹η̈ + (dW⁻¹/dt)η̇ [rad/s²] (ZYX)."""
+    phi, th, _ = euler_rad
+    dphi, dth, dpsi = euler_rates_radps
+    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
+    omega = euler_rates_to_body(phi, th, euler_rates_radps)
+    acc = euler_rates_to_body(phi, th, euler_acc_radps2)
+    # (∂W⁻¹/∂φ φ̇ + ∂W⁻¹/∂θ θ̇) η̇
+    d0 = -ct * dth * dpsi
+    d1 = -sp * dphi * dth + (cp * ct * dphi - sp * st * dth) * dpsi
+    d2 = -cp * dphi * dth + (-sp * ct * dphi - cp * st * dth) * dpsi
+    return omega, (acc[0] + d0, acc[1] + d1, acc[2] + d2)

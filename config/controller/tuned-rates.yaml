@@ -7,28 +7,13 @@
 # - a lead on the rate setpoint, α + T·ẋ_c, with T the time constant of PX4's default rate
 #   P loop on this vehicle, T = J / (MC_*RATE_P · τ_max): roll/pitch 0.03 / (0.15 · 2.263)
 #   = 0.088 s, yaw 0.04 / (0.2 · 0.256) = 0.78 s. Re-derive T for another vehicle or gains.
-delta: {delta0: 1.0, beta: 0.5, delta_min: 0.02}
-defaults:
-  omega_n: 100.0
-  eta: 1.0
-  l1: 0.5
-  l2: 0.5
-  c: 0.5
-  r: 0.5
-  theta_max: 1.0
-  eps_max: 1.0
-  gain: {type: I, p1: 300.0, p2: 2.0, k0: 10.0, gmax: 20.0}
-altitude:
-  alpha_limit: 2.0
+extends: tuned
 roll:
-  alpha_limit: 3.8
   rate_lead_s: 0.09
   gain_v1: {k0: 20.0, gmax: 30.0}
 pitch:
-  alpha_limit: 3.8
   rate_lead_s: 0.09
   gain_v1: {k0: 20.0, gmax: 30.0}
 yaw:
-  alpha_limit: 3.5
   rate_lead_s: 0.8
   gain_v1: {k0: 20.0, gmax: 30.0}

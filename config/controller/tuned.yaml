@@ -13,6 +13,8 @@ defaults:
   gain: {type: I, p1: 300.0, p2: 2.0, k0: 10.0, gmax: 20.0}
 altitude:
   alpha_limit: 2.0        # climb rate [m/s]
+  # p1 scaled to the altitude's units: G = min(10 + 30000·ρ², 20), so G(1 cm) = 13 /s
+  gain: {p1: 30000.0}
 roll:
   alpha_limit: 3.8        # ≈ PX4 MC_ROLLRATE_MAX 220°/s
 pitch:

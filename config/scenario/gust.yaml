@@ -1,12 +1,6 @@
 # The article's references with step force/torque gusts, turbulence and sensor noise.
-duration_s: 30.0
-settle_after_s: 10.0
+extends: steps
 seed: 7
-gust_margin_s: 1.0
-reference:
-  altitude_m: 0.7
-  attitude_amplitude_rad: [0.5, 0.5, 0.5]
-  attitude_period_s: 5.0
 disturbances:
   - {kind: step, start_s: 12.0, duration_s: 1.0, force_ned_n: [2.0, -1.5, 3.0]}
   - {kind: step, start_s: 17.0, duration_s: 1.0, torque_frd_nm: [0.09, -0.09, 0.06]}

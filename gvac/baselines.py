@@ -1,0 +1,203 @@
+"""Baseline controllers behind the same interface as GVAC: ``update(state, ref) → (Command,
+ControllerStatus)``, ``reset()``. Pure math, no I/O, no clock.
+
+- ``PidController``: PX4's multicopter cascade — altitude P → climb-rate PI with gravity
+  feed-forward and tilt compensation; quaternion attitude P (plus the reference's body-rate
+  feed-forward) → rate PID with derivative on the measured rate and integrator limits, at
+  PX4's default gains on normalised torque, scaled by the vehicle's per-axis τ_max. The
+  attitude and rate stages are the very code the SITL uses as its autopilot
+  (``sitl_plant.px4_control``).
+- ``GeometricController``: Lee, Leok and McClamroch (2010), tracking on SO(3):
+  M = −k_R e_R − k_Ω e_Ω + Ω×JΩ − J(Ω̂RᵀR_dΩ_d − RᵀR_dΩ̇_d), with the attitude prescribed by
+  the reference (the article's scenario commands attitude, not position), so the collective
+  thrust holds altitude through the tilt: f = m(g + Z̈_d − k_x e_Z − k_v e_Ż)/cos φ cos θ.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mavlink_bridge import frames
+from mavlink_bridge.types import VehicleState
+from sitl_plant.px4_control import Px4Gains, RateController, attitude_rate_setpoint
+
+from .channel import ChannelStatus
+from .controller import Command, ControllerStatus, Reference
+from .params import VehicleModel, param
+
+
+@dataclass(frozen=True)
+class PidParams:
+    """PX4's defaults (MC_*, MPC_*); the rate gains act on normalised torque."""
+    z_p: float = param(1.0, "1/s", 0.0, doc="MPC_Z_P")
+    z_vel_p: float = param(4.0, "1/s", 0.0, doc="MPC_Z_VEL_P_ACC")
+    z_vel_i: float = param(2.0, "1/s²", 0.0, doc="MPC_Z_VEL_I_ACC")
+    z_vel_d: float = param(0.0, "", 0.0, doc="MPC_Z_VEL_D_ACC")
+    z_vel_max_mps: float = param(3.0, "m/s", 0.0, lo_open=True, doc="MPC_Z_VEL_MAX_UP")
+    z_int_lim_mps2: float = param(5.0, "m/s²", 0.0, doc="climb-rate integrator limit")
+    roll_p: float = param(4.0, "1/s", 0.0, doc="MC_ROLL_P (the SPEC's value)")
+    pitch_p: float = param(4.0, "1/s", 0.0, doc="MC_PITCH_P")
+    yaw_p: float = param(2.8, "1/s", 0.0, doc="MC_YAW_P")
+    rate_p: tuple[float, float, float] = param((0.15, 0.15, 0.2), "", 0.0, doc="MC_*RATE_P")
+    rate_i: tuple[float, float, float] = param((0.2, 0.2, 0.1), "", 0.0, doc="MC_*RATE_I")
+    rate_d: tuple[float, float, float] = param((0.003, 0.003, 0.0), "", 0.0, doc="MC_*RATE_D")
+    rate_int_lim: tuple[float, float, float] = param((0.3, 0.3, 0.3), "", 0.0, doc="MC_*R_INT_LIM")
+    rate_feedforward: bool = param(True, doc="add the reference's body rates to the rate setpoint")
+    max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True)
+    nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True)
+    dt_max_s: float = param(0.05, "s", 0.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class GeometricParams:
+    """Gains of Lee et al. (2010) for this vehicle: attitude ≈ 15 rad/s, damping 0.9;
+    altitude ≈ 3 rad/s, damping 0.9 (k = J ω², 2ζωJ; m ω², 2ζωm)."""
+    k_R: tuple[float, float, float] = param((6.75, 6.75, 9.0), "N·m/rad", 0.0)
+    k_Omega: tuple[float, float, float] = param((0.81, 0.81, 1.08), "N·m/(rad/s)", 0.0)
+    k_x: float = param(16.1, "N/m", 0.0)
+    k_v: float = param(9.7, "N/(m/s)", 0.0)
+    max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True)
+
+
+def _status(t: float, errors, rate_errors, u, saturated) -> ControllerStatus:
+    """A status in GVAC's shape: z1 = error, z2 = rate error, u as applied; the law's own
+    internals (v, ζ, Θ̂, ε̂, …) are zero for a baseline."""
+    chans = tuple(ChannelStatus(e, de, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, a, a, bool(s))
+                  for e, de, a, s in zip(errors, rate_errors, u, saturated))
+    return ControllerStatus(t, 0.0, chans)  # type: ignore[arg-type]
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else (hi if v > hi else v)
+
+
+class _Clock:
+    """dt from the state stamps, guarded as in QuadrotorController."""
+
+    def __init__(self, nominal: float, dt_max: float):
+        self.nominal, self.dt_max = nominal, dt_max
+        self.t0 = self.prev = None
+
+    def tick(self, t: float) -> tuple[float, float]:
+        if self.t0 is None:
+            self.t0, self.prev = t, t
+            return 0.0, self.nominal
+        dt = t - self.prev
+        self.prev = t
+        dt = 0.0 if not dt > 0.0 else min(dt, self.dt_max)
+        return t - self.t0, dt
+
+
+class PidController:
+    def __init__(self, p: PidParams, model: VehicleModel, output: str = "torque"):
+        if output not in ("torque", "rates"):
+            raise ValueError(f"output must be torque or rates, got {output!r}")
+        self.p, self.model, self.output = p, model, output
+        self.gains = Px4Gains(roll_p=p.roll_p, pitch_p=p.pitch_p, yaw_p=p.yaw_p, rate_p=p.rate_p,
+                              rate_i=p.rate_i, rate_d=p.rate_d, rate_int_lim=p.rate_int_lim)
+        self._cos_min = math.cos(p.max_tilt_rad)
+        self.reset()
+
+    def reset(self) -> None:
+        self.rate = RateController(self.gains)
+        self.z_int = 0.0
+        self.prev_vz_err: float | None = None
+        self.clock = _Clock(self.p.nominal_dt_s, self.p.dt_max_s)
+
+    def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
+        p, m = self.p, self.model
+        t, dt = self.clock.tick(state.time_s)
+        roll, pitch, yaw = frames.quat_to_euler(state.q_ned_frd)
+        alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
+        # altitude: P on position → PI(D) on climb rate → acceleration, + g, / tilt
+        e_z = alt - ref.altitude_m
+        vz_sp = _clip(ref.altitude_rate_mps - p.z_p * e_z, -p.z_vel_max_mps, p.z_vel_max_mps)
+        ev = vz_sp - alt_rate
+        dev = 0.0 if self.prev_vz_err is None or dt == 0.0 else (ev - self.prev_vz_err) / dt
+        self.prev_vz_err = ev
+        acc = p.z_vel_p * ev + self.z_int + p.z_vel_d * dev
+        cc = max(math.cos(roll) * math.cos(pitch), self._cos_min)
+        thrust = m.mass_kg * (m.gravity_mps2 + acc) / cc
+        thrust_sat = _clip(thrust, m.thrust_min_n, m.thrust_max_n)
+        if thrust_sat == thrust and dt > 0.0:                   # no wind-up while saturated
+            self.z_int = _clip(self.z_int + p.z_vel_i * ev * dt, -p.z_int_lim_mps2, p.z_int_lim_mps2)
+        # attitude: quaternion P (+ reference body-rate feed-forward) → rate PID
+        q_sp = frames.euler_to_quat(*ref.euler_rad)
+        rates_sp = attitude_rate_setpoint(self.gains, state.q_ned_frd, q_sp)
+        if p.rate_feedforward:
+            ff = frames.euler_rates_to_body(ref.euler_rad[0], ref.euler_rad[1], ref.euler_rate_radps)
+            lim = self.gains.rate_max_radps
+            rates_sp = tuple(_clip(a + b, -l, l) for a, b, l in zip(rates_sp, ff, lim))
+        if self.output == "torque":
+            u = self.rate.update(rates_sp, state.omega_frd_radps, dt)
+            torque = frames.denormalize_torque(u, m.torque_max_nm)
+        else:
+            torque = (0.0, 0.0, 0.0)
+        e = (e_z, roll - ref.euler_rad[0], pitch - ref.euler_rad[1], frames.wrap_pi(yaw - ref.euler_rad[2]))
+        re = (alt_rate - ref.altitude_rate_mps, *(w - r for w, r in zip(state.omega_frd_radps, rates_sp)))
+        # the rate PID clips its output at ±1 (normalised): that is the torque channels' saturation
+        sat = (thrust_sat != thrust,
+               *(abs(x) >= (1.0 - 1e-12) * lim for x, lim in zip(torque, m.torque_max_nm)))
+        return (Command(state.time_s, thrust_sat, torque, rates_sp),
+                _status(t, e, re, (thrust_sat, *torque), sat))
+
+
+def _vee_skew(M) -> tuple[float, float, float]:
+    """vee of the skew part: ½(M − Mᵀ)ᵛ, M row-major 3×3."""
+    return (0.5 * (M[2][1] - M[1][2]), 0.5 * (M[0][2] - M[2][0]), 0.5 * (M[1][0] - M[0][1]))
+
+
+def _matT_mat(A, B):
+    return tuple(tuple(sum(A[k][i] * B[k][j] for k in range(3)) for j in range(3)) for i in range(3))
+
+
+def _mat_vec(A, v):
+    return tuple(sum(A[i][k] * v[k] for k in range(3)) for i in range(3))
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+class GeometricController:
+    def __init__(self, p: GeometricParams, model: VehicleModel, output: str = "torque"):
+        if output != "torque":
+            raise ValueError("the geometric baseline computes torques: use --output torque")
+        self.p, self.model = p, model
+        self._cos_min = math.cos(p.max_tilt_rad)
+        self.reset()
+
+    def reset(self) -> None:
+        self.clock = _Clock(0.004, 0.05)
+
+    def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
+        p, m = self.p, self.model
+        t, _ = self.clock.tick(state.time_s)
+        R = frames.quat_to_rotmat(state.q_ned_frd)
+        Rd = frames.euler_to_rotmat(*ref.euler_rad)
+        W = state.omega_frd_radps
+        Wd, dWd = frames.euler_motion_to_body(ref.euler_rad, ref.euler_rate_radps, ref.euler_acc_radps2)
+        RtRd = _matT_mat(R, Rd)
+        RdtR = _matT_mat(Rd, R)
+        e_R = _vee_skew(RdtR)                        # ½(R_dᵀR − RᵀR_d)ᵛ
+        Wd_b = _mat_vec(RtRd, Wd)                    # Rᵀ R_d Ω_d
+        dWd_b = _mat_vec(RtRd, dWd)
+        e_W = tuple(a - b for a, b in zip(W, Wd_b))
+        J = m.inertia_kgm2
+        JW = tuple(j * w for j, w in zip(J, W))
+        gyro = _cross(W, JW)
+        ff = tuple(j * x for j, x in zip(J, tuple(a - b for a, b in zip(_cross(W, Wd_b), dWd_b))))
+        M = tuple(-kr * er - kw * ew + g - f
+                  for kr, er, kw, ew, g, f in zip(p.k_R, e_R, p.k_Omega, e_W, gyro, ff))
+        tq = m.torque_max_nm
+        M_sat = tuple(_clip(x, -lim, lim) for x, lim in zip(M, tq))
+        alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
+        e_z, e_vz = alt - ref.altitude_m, alt_rate - ref.altitude_rate_mps
+        cc = max(R[2][2], self._cos_min)
+        f = (m.mass_kg * (m.gravity_mps2 + ref.altitude_acc_mps2) - p.k_x * e_z - p.k_v * e_vz) / cc
+        f_sat = _clip(f, m.thrust_min_n, m.thrust_max_n)
+        roll, pitch, yaw = frames.quat_to_euler(state.q_ned_frd)
+        e = (e_z, roll - ref.euler_rad[0], pitch - ref.euler_rad[1], frames.wrap_pi(yaw - ref.euler_rad[2]))
+        sat = (f_sat != f, *(a != b for a, b in zip(M, M_sat)))
+        return (Command(state.time_s, f_sat, M_sat, Wd),
+                _status(t, e, (e_vz, *e_W), (f_sat, *M_sat), sat))

@@ -1,0 +1,105 @@
+"""Baselines behind the same interface (issue 4 §1, §4): analytic checks and the article's
+scenario flown by each, within stated bounds."""
+import math
+
+import numpy as np
+import pytest
+
+from gvac import config
+from gvac.baselines import GeometricController, GeometricParams, PidController, PidParams
+from gvac.controller import Reference
+from gvac.controllers import make_controller
+from gvac.metrics import LOG_COLUMNS
+from gvac.scenario import vehicle_model
+from gvac.sim import simulate
+from mavlink_bridge import frames
+from mavlink_bridge.types import VehicleState
+
+COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
+
+# max |error| for t ≥ 10 s on the article's scenario: measured, with margin. PX4's default
+# rate gains give this vehicle a yaw-rate loop of about 1 rad/s bandwidth, so its tracking of
+# the 1.26 rad/s sinusoids is poor; the geometric controller's exact model feed-forward makes
+# its attitude tracking the best here, while it has no integral action on altitude.
+BOUNDS = {
+    "pid": {"z": 0.04, "roll": 0.2, "pitch": 0.25, "yaw": 0.5},
+    "geometric": {"z": 0.015, "roll": 3e-4, "pitch": 3e-4, "yaw": 3e-4},
+    "static": {"z": 1e-3, "roll": 5e-3, "pitch": 5e-3, "yaw": 5e-3},
+    **{f"gvac-{t}": {"z": 1e-3, "roll": 5e-3, "pitch": 5e-3, "yaw": 5e-3}
+       for t in ("I", "II", "III", "IV", "V", "VI")},
+}
+
+
+@pytest.mark.parametrize("name", list(BOUNDS))
+def test_baseline_flies_the_article_scenario_within_its_bounds(vehicle, name):
+    params = config.load("controller", name)
+    res = simulate(vehicle, params, config.load("scenario", "paper"))
+    t = res.log[:, COL["t"]]
+    for c, bound in BOUNDS[name].items():
+        assert np.max(np.abs(res.log[t >= 10.0, COL[f"err_{c}"]])) <= bound, c
+    assert np.all(np.isfinite(res.log))
+
+
+def test_gain_type_presets_differ_only_in_the_gain():
+    base = config.load("controller", "tuned")
+    for t in ("II", "III", "IV", "V", "VI"):
+        p = config.load("controller", f"gvac-{t}")
+        assert p.roll.gain_v1.type == t and p.roll.gain_v1.k0 == base.roll.gain_v1.k0
+        assert p.roll.l1 == base.roll.l1 and p.delta == base.delta
+        # matched at 0.1: G(0.1) − k0 = 3 /s, as Type I's 300·0.1²
+        from gvac.gains import FunctionGain
+        assert FunctionGain(p.roll.gain_v1)(0.1) == pytest.approx(13.0, rel=1e-4)
+        assert p.altitude.gain_v2.type == t
+        assert FunctionGain(p.altitude.gain_v2)(0.01) == pytest.approx(FunctionGain(base.altitude.gain_v2)(0.01), rel=1e-4)
+    static = config.load("controller", "static")
+    for ch in (static.altitude, static.roll, static.pitch, static.yaw):
+        for g in (ch.gain_v1, ch.gain_zeta1, ch.gain_v2, ch.gain_zeta2):
+            assert g.p1 == 0.0 and g.k0 == 10.0
+
+
+def hover_state(euler=(0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0), t=0.0):
+    return VehicleState(t, (0.0, 0.0, -0.7), (0.0, 0.0, 0.0), frames.euler_to_quat(*euler), omega)
+
+
+def test_pid_attitude_stage_is_px4s_quaternion_p():
+    model = vehicle_model(config.load("vehicle", "default"))
+    pid = PidController(PidParams(rate_feedforward=False), model, output="rates")
+    err = 0.3
+    cmd, _ = pid.update(hover_state(), Reference(0.7, 0.0, (0.0, 0.0, err), (0.0, 0.0, 0.0)))
+    assert cmd.rates_frd_radps[2] == pytest.approx(2.0 * 2.8 * math.sin(err / 2.0))
+    assert cmd.rates_frd_radps[0] == pytest.approx(0.0, abs=1e-12)
+    # hover: thrust = m g (no error, level)
+    assert cmd.thrust_n == pytest.approx(model.mass_kg * model.gravity_mps2)
+
+
+def test_pid_rate_feed_forward_is_the_references_body_rates():
+    model = vehicle_model(config.load("vehicle", "default"))
+    pid = PidController(PidParams(), model, output="rates")
+    e, ed = (0.2, -0.1, 0.4), (0.3, 0.2, -0.5)
+    cmd, _ = pid.update(hover_state(euler=e), Reference(0.7, 0.0, e, ed))
+    assert cmd.rates_frd_radps == pytest.approx(frames.euler_rates_to_body(e[0], e[1], ed), abs=1e-12)
+
+
+def test_geometric_moment_is_the_inverse_dynamics_on_the_reference():
+    """R = R_d, Ω = Ω_d: M = J Ω̇_d + Ω × JΩ (Lee et al.'s feed-forward), f = m g / cosφcosθ."""
+    model = vehicle_model(config.load("vehicle", "default"))
+    geo = GeometricController(GeometricParams(), model)
+    e, ed, edd = (0.3, -0.2, 0.5), (0.4, 0.1, -0.3), (-0.6, 0.2, 0.9)
+    W, dW = frames.euler_motion_to_body(e, ed, edd)
+    cmd, _ = geo.update(hover_state(euler=e, omega=W), Reference(0.7, 0.0, e, ed, 0.0, edd))
+    J = model.inertia_kgm2
+    JW = [j * w for j, w in zip(J, W)]
+    expected = [j * d for j, d in zip(J, dW)]
+    gyro = (W[1] * JW[2] - W[2] * JW[1], W[2] * JW[0] - W[0] * JW[2], W[0] * JW[1] - W[1] * JW[0])
+    assert cmd.torque_frd_nm == pytest.approx([a + b for a, b in zip(expected, gyro)], abs=1e-12)
+    assert cmd.thrust_n == pytest.approx(model.mass_kg * model.gravity_mps2 / (math.cos(e[0]) * math.cos(e[1])))
+
+
+def test_geometric_refuses_the_rates_output_and_kinds_are_checked():
+    model = vehicle_model(config.load("vehicle", "default"))
+    with pytest.raises(ValueError, match="output torque"):
+        make_controller(GeometricParams(), model, "rates")
+    with pytest.raises(config.ConfigError, match="kind: must be one of gvac, pid, geometric"):
+        config.build("controller", {"kind": "lqr"}, "c.yaml")
+    with pytest.raises(config.ConfigError, match=r"c\.yaml: k_R: expected a list of 3"):
+        config.build("controller", {"kind": "geometric", "k_R": [1.0]}, "c.yaml")
