@@ -7,6 +7,7 @@ SIGTERM, and merges the SITL's transport figures into ``DIR/metrics.json``.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -16,6 +17,23 @@ from pathlib import Path
 from . import config
 from .cli import print_summary
 from .metrics import write_json
+
+
+def pin_to(core: int):
+    """A preexec_fn that pins the child process to one core, where the OS allows it. Two
+    processes in lockstep ping-pong wake each other every period; on separate cores neither
+    waits for the other to be scheduled off its core (measured: ≈ 8× → ≈ 10× real time).
+    Used in lockstep only: in real time a pinned process cannot dodge a busy core."""
+    n = os.cpu_count() or 1
+    if n < 2 or not hasattr(os, "sched_setaffinity"):
+        return None
+
+    def pin():
+        try:
+            os.sched_setaffinity(0, {core % n})
+        except OSError:
+            pass
+    return pin
 
 
 def free_udp_port() -> int:
@@ -45,11 +63,12 @@ def fly(args) -> int:
         off_cmd += ["--control-rate", str(args.control_rate)]
     print(f"gvac fly: SITL ({mode[2:]}) and offboard controller ({args.output}) on udp 127.0.0.1:{port}")
     with open(out / "sitl.log", "w") as sitl_log:
-        sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT)
+        sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT,
+                                preexec_fn=pin_to(0) if args.lockstep else None)
         try:
             # the flight itself, plus time for the hand-shake and landing; real time is 1:1
             budget = 120.0 + (3.0 if not args.lockstep else 1.0) * scen.duration_s
-            off = subprocess.run(off_cmd, timeout=budget)
+            off = subprocess.run(off_cmd, timeout=budget, preexec_fn=pin_to(1) if args.lockstep else None)
             rc = off.returncode
         except subprocess.TimeoutExpired:
             print(f"gvac fly: error: the offboard controller did not finish within {budget:.0f} s",

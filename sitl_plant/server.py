@@ -646,16 +646,18 @@ class SitlServer:
                 self.applied_q = None          # none: the vehicle's own attitude
             return
         self._mixed = None
-        s = p.true_state()       # the autopilot's own loops use a perfect estimate
+        # the autopilot's own loops use a perfect estimate: the plant's state itself
+        if offboard and isinstance(self.setpoint, RateSetpoint):
+            sp = self.setpoint
+            self.applied_q = None
+            self.apply_rates(sp.thrust_n, sp.omega_frd_radps, p.x[10:13], dt)
+            return
+        s = p.true_state()
         if offboard:
             sp = self.setpoint
-            if isinstance(sp, AttitudeSetpoint):
-                rates = attitude_rate_setpoint(self.gains, s.q_ned_frd, sp.q_ned_frd, sp.yaw_rate_radps)
-                self.applied_q = sp.q_ned_frd
-            else:
-                rates = sp.omega_frd_radps
-                self.applied_q = s.q_ned_frd
-            self.apply_rates(sp.thrust_n, rates, s, dt)
+            rates = attitude_rate_setpoint(self.gains, s.q_ned_frd, sp.q_ned_frd, sp.yaw_rate_radps)
+            self.applied_q = sp.q_ned_frd
+            self.apply_rates(sp.thrust_n, rates, s.omega_frd_radps, dt)
             return
         # the autopilot's own modes: hold, land, take-off (also OFFBOARD before any setpoint)
         vz = None
@@ -670,10 +672,10 @@ class SitlServer:
         thrust, q_sp = self.pos_ctrl.update(s.p_ned_m, s.v_ned_mps, self.hold_sp, self.hold_yaw, dt, vz)
         self.applied_q = q_sp
         rates = attitude_rate_setpoint(self.gains, s.q_ned_frd, q_sp)
-        self.apply_rates(thrust, rates, s, dt)
+        self.apply_rates(thrust, rates, s.omega_frd_radps, dt)
 
-    def apply_rates(self, thrust: float, rates, s, dt: float) -> None:
-        tq, sp = self.rate_loop.torque(rates, s.omega_frd_radps, dt, landed=self.plant.landed)
+    def apply_rates(self, thrust: float, rates, omega_frd, dt: float) -> None:
+        tq, sp = self.rate_loop.torque(rates, omega_frd, dt, landed=self.plant.landed)
         self.plant.command_wrench(thrust, tq)
         self.applied_thrust, self.applied_rates = thrust, sp
 
