@@ -8,14 +8,10 @@
 """
 from __future__ import annotations
 
-import statistics
 import time
 
 from gvac import config
-from gvac.controller import QuadrotorController
-from gvac.scenario import reference_at, vehicle_model
 from gvac.sim import simulate
-from mavlink_bridge.types import VehicleState
 from sitl_plant.plant import Plant
 
 
@@ -33,31 +29,10 @@ def bench_sim(repeats: int = 3) -> None:
 
 
 def bench_controller_step(n: int = 5000) -> None:
-    v = config.load("vehicle", "default")
-    p = config.load("controller", "tuned")
-    s = config.load("scenario", "paper")
-    # states from a real closed-loop flight, so every branch sees realistic values
-    plant = Plant(v)
-    ctrl = QuadrotorController(p, vehicle_model(v))
-    states = []
-    for k in range(n * 4):
-        if k % 4 == 0:
-            st = plant.measure()
-            cmd, _ = ctrl.update(st, reference_at(s.reference, st.time_s))
-            plant.command_wrench(cmd.thrust_n, cmd.torque_frd_nm)
-            states.append(st)
-        plant.step()
-    ctrl = QuadrotorController(p, vehicle_model(v))
-    refs = [reference_at(s.reference, st.time_s) for st in states]
-    times = []
-    clock = time.perf_counter_ns
-    for st, ref in zip(states, refs):
-        t0 = clock()
-        ctrl.update(st, ref)
-        times.append((clock() - t0) / 1000.0)
-    times.sort()
-    print(f"controller step (4 channels), {n} steps: median {statistics.median(times):.1f} µs, "
-          f"p99 {times[int(0.99 * len(times))]:.1f} µs")
+    from gvac.bench import step_cost
+    c = step_cost(config.load("vehicle", "default"), "tuned", n)
+    print(f"controller step (4 channels), {n} steps: median {c['step_us_p50']:.1f} µs, "
+          f"p99 {c['step_us_p99']:.1f} µs")
 
 
 def bench_plant_step(n: int = 30000) -> None:

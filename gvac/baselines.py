@@ -28,20 +28,12 @@ from .params import VehicleModel, param
 
 @dataclass(frozen=True)
 class PidParams:
-    """PX4's defaults (MC_*, MPC_*); the rate gains act on normalised torque."""
-    z_p: float = param(1.0, "1/s", 0.0, doc="MPC_Z_P")
-    z_vel_p: float = param(4.0, "1/s", 0.0, doc="MPC_Z_VEL_P_ACC")
-    z_vel_i: float = param(2.0, "1/s²", 0.0, doc="MPC_Z_VEL_I_ACC")
+    """PX4's defaults: ``gains`` are the SITL autopilot's own (MC_*, MPC_*; the rate gains act on
+    normalised torque), with what the altitude loop and the in-process use add to them."""
+    gains: Px4Gains = param(None, default_factory=Px4Gains)
     z_vel_d: float = param(0.0, "", 0.0, doc="MPC_Z_VEL_D_ACC")
     z_vel_max_mps: float = param(3.0, "m/s", 0.0, lo_open=True, doc="MPC_Z_VEL_MAX_UP")
     z_int_lim_mps2: float = param(5.0, "m/s²", 0.0, doc="climb-rate integrator limit")
-    roll_p: float = param(4.0, "1/s", 0.0, doc="MC_ROLL_P (the SPEC's value)")
-    pitch_p: float = param(4.0, "1/s", 0.0, doc="MC_PITCH_P")
-    yaw_p: float = param(2.8, "1/s", 0.0, doc="MC_YAW_P")
-    rate_p: tuple[float, float, float] = param((0.15, 0.15, 0.2), "", 0.0, doc="MC_*RATE_P")
-    rate_i: tuple[float, float, float] = param((0.2, 0.2, 0.1), "", 0.0, doc="MC_*RATE_I")
-    rate_d: tuple[float, float, float] = param((0.003, 0.003, 0.0), "", 0.0, doc="MC_*RATE_D")
-    rate_int_lim: tuple[float, float, float] = param((0.3, 0.3, 0.3), "", 0.0, doc="MC_*R_INT_LIM")
     rate_feedforward: bool = param(True, doc="add the reference's body rates to the rate setpoint")
     max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True)
     nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True)
@@ -93,8 +85,7 @@ class PidController:
         if output not in ("torque", "rates"):
             raise ValueError(f"output must be torque or rates, got {output!r}")
         self.p, self.model, self.output = p, model, output
-        self.gains = Px4Gains(roll_p=p.roll_p, pitch_p=p.pitch_p, yaw_p=p.yaw_p, rate_p=p.rate_p,
-                              rate_i=p.rate_i, rate_d=p.rate_d, rate_int_lim=p.rate_int_lim)
+        self.gains = p.gains
         self._cos_min = math.cos(p.max_tilt_rad)
         self.reset()
 
@@ -111,16 +102,17 @@ class PidController:
         alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
         # altitude: P on position → PI(D) on climb rate → acceleration, + g, / tilt
         e_z = alt - ref.altitude_m
-        vz_sp = _clip(ref.altitude_rate_mps - p.z_p * e_z, -p.z_vel_max_mps, p.z_vel_max_mps)
+        g = p.gains
+        vz_sp = _clip(ref.altitude_rate_mps - g.z_p * e_z, -p.z_vel_max_mps, p.z_vel_max_mps)
         ev = vz_sp - alt_rate
         dev = 0.0 if self.prev_vz_err is None or dt == 0.0 else (ev - self.prev_vz_err) / dt
         self.prev_vz_err = ev
-        acc = p.z_vel_p * ev + self.z_int + p.z_vel_d * dev
+        acc = g.z_vel_p * ev + self.z_int + p.z_vel_d * dev
         cc = max(math.cos(roll) * math.cos(pitch), self._cos_min)
         thrust = m.mass_kg * (m.gravity_mps2 + acc) / cc
         thrust_sat = _clip(thrust, m.thrust_min_n, m.thrust_max_n)
         if thrust_sat == thrust and dt > 0.0:                   # no wind-up while saturated
-            self.z_int = _clip(self.z_int + p.z_vel_i * ev * dt, -p.z_int_lim_mps2, p.z_int_lim_mps2)
+            self.z_int = _clip(self.z_int + g.z_vel_i * ev * dt, -p.z_int_lim_mps2, p.z_int_lim_mps2)
         # attitude: quaternion P (+ reference body-rate feed-forward) → rate PID
         q_sp = frames.euler_to_quat(*ref.euler_rad)
         rates_sp = attitude_rate_setpoint(self.gains, state.q_ned_frd, q_sp)

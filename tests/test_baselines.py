@@ -7,6 +7,7 @@ import pytest
 
 from gvac import config
 from gvac.baselines import GeometricController, GeometricParams, PidController, PidParams
+from sitl_plant.px4_control import Px4Gains
 from gvac.controller import Reference
 from gvac.controllers import make_controller
 from gvac.metrics import LOG_COLUMNS
@@ -66,7 +67,8 @@ def test_pid_attitude_stage_is_px4s_quaternion_p():
     pid = PidController(PidParams(rate_feedforward=False), model, output="rates")
     err = 0.3
     cmd, _ = pid.update(hover_state(), Reference(0.7, 0.0, (0.0, 0.0, err), (0.0, 0.0, 0.0)))
-    assert cmd.rates_frd_radps[2] == pytest.approx(2.0 * 2.8 * math.sin(err / 2.0))
+    assert cmd.rates_frd_radps[2] == pytest.approx(2.0 * Px4Gains().yaw_p * math.sin(err / 2.0))
+    assert Px4Gains().yaw_p == 2.8                            # MC_YAW_P
     assert cmd.rates_frd_radps[0] == pytest.approx(0.0, abs=1e-12)
     # hover: thrust = m g (no error, level)
     assert cmd.thrust_n == pytest.approx(model.mass_kg * model.gravity_mps2)
