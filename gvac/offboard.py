@@ -177,12 +177,13 @@ class OffboardNode:
                 self.send_command(cmd)
             msg = self._recv(0.05)
             now = time.monotonic()
+            # stale: no new state for the timeout, whatever else still arrives (heartbeats)
+            if now - last_new_state > self.opt.stale_timeout_s and self.assembler.last_stamp_ms is not None:
+                raise OffboardError(
+                    f"telemetry stale for {now - last_new_state:.2f} s (last stamp "
+                    f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
+                    "autopilot's failsafe takes over", code=3)
             if msg is None:
-                if now - last_new_state > self.opt.stale_timeout_s and self.assembler.last_stamp_ms is not None:
-                    raise OffboardError(
-                        f"telemetry stale for {now - last_new_state:.2f} s (last stamp "
-                        f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
-                        "autopilot's failsafe takes over", code=3)
                 continue
             kind = msg.get_type()
             if kind == "COMMAND_ACK" and cmd is not None and msg.command == cmd.command:

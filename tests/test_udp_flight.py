@@ -168,3 +168,31 @@ def test_controller_stops_and_exits_non_zero_on_stale_telemetry(tmp_path):
         out, err = ctl.communicate(timeout=10)
     assert ctl.returncode == 3
     assert "telemetry stale" in err and "stopped commanding" in err
+
+
+def test_unanswered_commands_are_retried_then_fail_clearly(tmp_path):
+    """A signing SITL drops the unsigned controller's commands (heartbeats still pass): the
+    controller retries, then exits non-zero naming the command."""
+    key = tmp_path / "key"
+    key.write_text("ab" * 32)
+    with Sitl(tmp_path, "--signing-key", str(key), lockstep=True) as sitl:
+        r = gvac("offboard", "--connect", f"udpin:127.0.0.1:{sitl.port}", "--out", str(tmp_path / "o"), timeout=60)
+        stats = sitl.stop()
+    assert r.returncode == 1
+    assert "stream LOCAL_POSITION_NED: no COMMAND_ACK after 3 tries" in r.stderr
+    assert stats["counters"]["bad_signature"] >= 3 and stats["counters"]["commands"] == 0
+
+
+def test_a_signed_flight_over_udp(tmp_path):
+    key = tmp_path / "key"
+    key.write_text("a shared passphrase")
+    scen = tmp_path / "short.yaml"
+    scen.write_text("duration_s: 12.0\n")
+    with Sitl(tmp_path, "--signing-key", str(key), lockstep=True) as sitl:
+        r = gvac("offboard", "--connect", f"udpin:127.0.0.1:{sitl.port}", "--signing-key", str(key),
+                 "--scenario", str(scen), "--out", str(tmp_path / "o"), timeout=120)
+        stats = sitl.stop()
+    assert r.returncode == 0, r.stdout + r.stderr
+    met = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert met["channels"]["z"]["max_abs_after_settle"] <= 1e-3
+    assert stats["rejected"] == 0 and stats["counters"]["setpoints_applied"] > 2500
