@@ -12,6 +12,7 @@ from .controller import QuadrotorController
 from .params import ControllerParams, VehicleModel
 
 KINDS = {"gvac": ControllerParams, "pid": PidParams, "geometric": GeometricParams}
+AnyControllerParams = ControllerParams | PidParams | GeometricParams
 _BUILDERS = {ControllerParams: QuadrotorController, PidParams: PidController,
              GeometricParams: GeometricController}
 

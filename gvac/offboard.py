@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import LinkError, connect, mavlink2 as m, receive
+from mavlink_bridge.link import HeartbeatSender, LinkError, LinkMonitor, connect, mavlink2 as m, receive
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)
@@ -29,9 +29,8 @@ from mavlink_bridge.types import RateSetpoint, TorqueSetpoint, VehicleState
 from sitl_plant.params import VehicleParams
 
 from .config import ScenarioParams
-from .controllers import make_controller
+from .controllers import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
-from .params import ControllerParams
 from .scenario import reference_at, vehicle_model
 
 # what this process reads; other telemetry is logged, not decoded
@@ -80,7 +79,7 @@ class _Command:
 
 
 class OffboardNode:
-    def __init__(self, vehicle: VehicleParams, controller: ControllerParams, scenario: ScenarioParams,
+    def __init__(self, vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams,
                  options: OffboardOptions, control_rate_hz: float, log=print):
         if options.output not in ("torque", "rates"):
             raise ValueError(f"--output must be torque or rates, got {options.output!r}")
@@ -108,16 +107,10 @@ class OffboardNode:
         self.armed_seen = False
         self.autopilot_armed = False
         self.autopilot_mode = (0, 0)
-        self._hb_wall = 0.0
+        self.heartbeat = HeartbeatSender(self.conn)
+        self.telemetry = LinkMonitor(options.stale_timeout_s)
 
     # ---------------------------------------------------------------- link helpers
-    def send_heartbeat(self) -> None:
-        now = time.monotonic()
-        if now - self._hb_wall >= 1.0:
-            self.conn.mav.heartbeat_send(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0,
-                                         m.MAV_STATE_ACTIVE)
-            self._hb_wall = now
-
     def send_command(self, c: _Command) -> None:
         ts, tc = self.target
         self.conn.mav.command_long_send(ts, tc, c.command, c.tries, *c.params)
@@ -127,7 +120,7 @@ class OffboardNode:
     def wait_heartbeat(self) -> None:
         deadline = time.monotonic() + self.opt.heartbeat_timeout_s
         while time.monotonic() < deadline:
-            self.send_heartbeat()
+            self.heartbeat.tick()
             msg = self._recv(0.2)
             if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != m.MAV_AUTOPILOT_INVALID:
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
@@ -162,12 +155,11 @@ class OffboardNode:
         t_start = None
         t_land = None
         cmd: _Command | None = None
-        last_new_state = time.monotonic()
         scen = self.scenario
         wall0 = time.perf_counter()
         wall = math.nan
         while True:
-            self.send_heartbeat()
+            self.heartbeat.tick()
             # the command in flight: send, resend, or give up
             if cmd is None and pending:
                 cmd = pending.pop(0)
@@ -176,11 +168,10 @@ class OffboardNode:
                     raise OffboardError(f"{cmd.name}: no COMMAND_ACK after {cmd.tries} tries")
                 self.send_command(cmd)
             msg = self._recv(0.05)
-            now = time.monotonic()
             # stale: no new state for the timeout, whatever else still arrives (heartbeats)
-            if now - last_new_state > self.opt.stale_timeout_s and self.assembler.last_stamp_ms is not None:
+            if self.telemetry.lost():
                 raise OffboardError(
-                    f"telemetry stale for {now - last_new_state:.2f} s (last stamp "
+                    f"telemetry stale for {self.telemetry.silence_s():.2f} s (last stamp "
                     f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
                     "autopilot's failsafe takes over", code=3)
             if msg is None:
@@ -224,9 +215,9 @@ class OffboardNode:
             if state is None:
                 if self.assembler.repeated and self.last_setpoint is not None:
                     self.conn.mav.send(self.last_setpoint)     # lockstep beacon: answer again
-                    last_new_state = now
+                    self.telemetry.heard()
                 continue
-            last_new_state = now
+            self.telemetry.heard()
             # one telemetry sample → one setpoint
             if phase == "flying" and t_start is None:
                 t_start = state.time_s

@@ -19,9 +19,8 @@ from sitl_plant.plant import Plant
 from sitl_plant.px4_control import Px4Gains, RateLoop
 
 from .config import ScenarioParams
-from .controllers import make_controller
+from .controllers import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
-from .params import ControllerParams
 from .scenario import reference_at, vehicle_model
 
 
@@ -48,7 +47,7 @@ def make_plant(vehicle: VehicleParams, scenario: ScenarioParams, physics_rate_hz
                  noise=scenario.noise, seed=scenario.seed)
 
 
-def simulate(vehicle: VehicleParams, controller: ControllerParams, scenario: ScenarioParams, *,
+def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams, *,
              physics_rate_hz: float | None = None, control_rate_hz: float | None = None,
              output: str = "torque", progress: bool = False,
              names: tuple[str, str] = ("", "")) -> SimResult:

@@ -100,6 +100,25 @@ def codec(source_system: int, source_component: int) -> "mavlink2.MAVLink":
     return mav
 
 
+class HeartbeatSender:
+    """Sends this component's HEARTBEAT at most once per ``period_s`` when ``tick`` is called."""
+
+    def __init__(self, conn, mav_type: int = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+                 autopilot: int = mavlink2.MAV_AUTOPILOT_INVALID, period_s: float = 1.0,
+                 clock=time.monotonic):
+        self.conn, self.mav_type, self.autopilot = conn, mav_type, autopilot
+        self.period_s, self.clock = period_s, clock
+        self.last = -float("inf")
+
+    def tick(self) -> bool:
+        now = self.clock()
+        if now - self.last < self.period_s:
+            return False
+        self.conn.mav.heartbeat_send(self.mav_type, self.autopilot, 0, 0, mavlink2.MAV_STATE_ACTIVE)
+        self.last = now
+        return True
+
+
 class LinkMonitor:
     """Detects a lost link: nothing heard for ``timeout_s`` of the monitor's clock."""
 
@@ -112,7 +131,8 @@ class LinkMonitor:
         self.last_heard = self.clock()
 
     def lost(self) -> bool:
-        return self.last_heard is None or self.clock() - self.last_heard > self.timeout_s
+        """True once something was heard and then nothing for longer than the timeout."""
+        return self.last_heard is not None and self.clock() - self.last_heard > self.timeout_s
 
     def silence_s(self) -> float:
         return float("inf") if self.last_heard is None else self.clock() - self.last_heard

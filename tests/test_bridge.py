@@ -150,3 +150,47 @@ def test_connection_urls(url, device):
 def test_bad_connection_urls(url):
     with pytest.raises(LinkError, match="connection"):
         parse_url(url)
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_link_monitor_detects_a_lost_link():
+    from mavlink_bridge.link import LinkMonitor
+    clock = FakeClock()
+    mon = LinkMonitor(0.5, clock)
+    assert not mon.lost() and mon.silence_s() == float("inf")      # nothing heard yet: not lost
+    mon.heard()
+    clock.t = 0.5
+    assert not mon.lost()
+    clock.t = 0.51
+    assert mon.lost() and mon.silence_s() == pytest.approx(0.51)
+    mon.heard()
+    assert not mon.lost()
+
+
+def test_heartbeat_sender_keeps_its_period():
+    from mavlink_bridge.link import HeartbeatSender
+
+    class Conn:
+        def __init__(self):
+            self.mav = codec(255, 191)
+            self.sent = []
+            self.mav.file = self
+        def write(self, buf):
+            self.sent.append(buf)
+
+    conn, clock = Conn(), FakeClock()
+    hb = HeartbeatSender(conn, period_s=1.0, clock=clock)
+    ticks = []
+    for k in range(35):                       # 3.4 s in 0.1 s steps
+        clock.t = 0.1 * k
+        ticks.append(hb.tick())
+    assert sum(ticks) == 4 and ticks[0] and ticks[10] and ticks[20] and ticks[30]
+    msg = codec(1, 1).parse_buffer(conn.sent[0])[0]
+    assert msg.get_type() == "HEARTBEAT" and msg.type == 18        # MAV_TYPE_ONBOARD_CONTROLLER
