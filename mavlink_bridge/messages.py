@@ -136,6 +136,14 @@ def encode_rate_setpoint(mav, sp: RateSetpoint, lim: Limits, target=(1, 1)):
                                           frames.normalize_thrust(sp.thrust_n, lim.thrust_max_n))
 
 
+def encode_attitude_setpoint(mav, sp: AttitudeSetpoint, lim: Limits, target=(1, 1)):
+    """SET_ATTITUDE_TARGET with a quaternion NED→FRD, yaw-rate feed-forward and thrust 0..1."""
+    return mav.set_attitude_target_encode(int(round(sp.time_s * 1000.0)), target[0], target[1],
+                                          ATT_IGNORE_ROLL_RATE | ATT_IGNORE_PITCH_RATE,
+                                          list(sp.q_ned_frd), 0.0, 0.0, sp.yaw_rate_radps,
+                                          frames.normalize_thrust(sp.thrust_n, lim.thrust_max_n))
+
+
 MAX_RATE_RADPS = 20.0
 
 

@@ -7,8 +7,9 @@ from mavlink_bridge import frames
 from mavlink_bridge.link import LinkError, codec, load_signing_key, parse_url, setup_signing
 from mavlink_bridge.messages import (
     InvalidMessage, Limits, StateAssembler, decode_attitude_target, decode_torque_setpoint,
-    encode_rate_setpoint, encode_state, encode_torque_setpoint, px4_custom_mode, px4_mode_of)
-from mavlink_bridge.types import RateSetpoint, TorqueSetpoint, VehicleState
+    encode_attitude_setpoint, encode_rate_setpoint, encode_state, encode_torque_setpoint,
+    px4_custom_mode, px4_mode_of)
+from mavlink_bridge.types import AttitudeSetpoint, RateSetpoint, TorqueSetpoint, VehicleState
 
 LIM = Limits(32.0, (2.263, 2.263, 0.256))
 F32 = 1e-6       # float32 relative resolution, with margin
@@ -47,6 +48,14 @@ def test_rate_setpoint_round_trip():
     assert isinstance(back, RateSetpoint)
     assert back.time_s == 3.25 and back.thrust_n == pytest.approx(20.0, rel=F32)
     assert back.omega_frd_radps == pytest.approx(sp.omega_frd_radps, rel=F32)
+
+
+def test_attitude_setpoint_round_trip():
+    sp = AttitudeSetpoint(2.5, 16.0, frames.euler_to_quat(0.2, -0.1, 1.0), 0.3)
+    back = decode_attitude_target(wire(encode_attitude_setpoint(codec(255, 191), sp, LIM)), LIM)
+    assert isinstance(back, AttitudeSetpoint) and back.time_s == 2.5
+    assert back.q_ned_frd == pytest.approx(sp.q_ned_frd, abs=1e-7)
+    assert back.yaw_rate_radps == pytest.approx(0.3) and back.thrust_n == pytest.approx(16.0, rel=F32)
 
 
 def test_attitude_target_with_quaternion():

@@ -143,3 +143,27 @@ def test_sensor_noise_is_seeded_and_has_its_sigma():
     assert sa == sb
     assert np.std(sa) == pytest.approx(0.01, rel=0.1)
     assert Plant(V).measure().omega_frd_radps == ZERO
+
+
+def test_constant_and_sinusoidal_disturbances_have_their_analytic_values():
+    const = DisturbanceParams(kind="constant", force_ned_n=(1.0, -2.0, 0.5), torque_frd_nm=(0.01, 0, 0))
+    sine = DisturbanceParams(kind="sinusoid", force_ned_n=(0.0, 3.0, 0.0), frequency_hz=0.5,
+                             phase_rad=0.3, start_s=2.0, duration_s=10.0)
+    p = Plant(V, disturbances=(const, sine))
+    for t in (0.0, 2.0, 2.7, 11.9, 12.5):
+        f, tau = p.disturbances.wrench(t)
+        s = 3.0 * math.sin(2 * math.pi * 0.5 * (t - 2.0) + 0.3) if 2.0 <= t < 12.0 else 0.0
+        assert f == pytest.approx((1.0, -2.0 + s, 0.5)) and tau == pytest.approx((0.01, 0.0, 0.0))
+
+
+def test_a_constant_force_accelerates_the_plant_as_f_over_m():
+    f = DisturbanceParams(kind="constant", force_ned_n=(0.9, 0.0, 0.0))
+    p = Plant(VehicleParams(drag_linear_nspm=(0, 0, 0), drag_quadratic_ns2pm2=(0, 0, 0)), disturbances=(f,))
+    p.landed = False
+    p.x[2] = -5.0                                    # in the air, thrust balancing weight
+    p.motors = [V.mass_kg * V.gravity_mps2 / 4] * 4
+    p.command_wrench(V.mass_kg * V.gravity_mps2, (0.0, 0.0, 0.0))
+    for _ in range(1000):
+        p.step()
+    assert p.x[3] == pytest.approx(0.9 / V.mass_kg * 1.0, rel=1e-9)          # v = F t / m
+    assert p.x[0] == pytest.approx(0.5 * 0.9 / V.mass_kg * 1.0 ** 2, rel=1e-9)

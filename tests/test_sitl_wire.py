@@ -109,3 +109,36 @@ def test_arming_in_offboard_without_a_stream_is_refused_with_a_reason(tmp_path):
         assert "setpoints" in c.messages["STATUSTEXT"].text
         assert not fresh(c, "HEARTBEAT").base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED
         sitl.stop()
+
+
+def test_attitude_setpoints_and_the_autopilots_own_takeoff_and_land(tmp_path):
+    """SET_ATTITUDE_TARGET with a quaternion (PX4's attitude path), NAV_TAKEOFF and NAV_LAND."""
+    from mavlink_bridge import frames
+    with Sitl(tmp_path) as sitl:
+        c = listen(sitl.port)
+        heartbeat(c)
+        assert command(c, m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 488.0 + 1.5).result == m.MAV_RESULT_DENIED
+        assert command(c, m.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+        assert command(c, m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 488.0 + 1.5).result == 0
+        wait_msg(c, "HEARTBEAT", lambda h: h.custom_mode == (4 << 16) | (3 << 24), timeout=10)   # LOITER
+        assert fresh(c, "LOCAL_POSITION_NED").z == pytest.approx(-1.5, abs=0.15)
+        # attitude setpoints in OFFBOARD: hold 0.2 rad of roll with yaw 0.3 rad
+        q = frames.euler_to_quat(0.2, 0.0, 0.3)
+        stop = time.monotonic() + 0.6
+        while time.monotonic() < stop:
+            c.mav.set_attitude_target_send(0, 1, 1, 0b11, list(q), 0, 0, 0, HOVER / math.cos(0.2))
+            time.sleep(0.02)
+        assert command(c, m.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == 0
+        stop = time.monotonic() + 6.0          # PX4's default yaw loop on this vehicle is slow
+        while time.monotonic() < stop:
+            c.mav.set_attitude_target_send(0, 1, 1, 0b11, list(q), 0, 0, 0, HOVER / math.cos(0.2))
+            time.sleep(0.02)
+        att = fresh(c, "ATTITUDE")
+        assert att.roll == pytest.approx(0.2, abs=0.02) and att.yaw == pytest.approx(0.3, abs=0.03)
+        tgt = fresh(c, "ATTITUDE_TARGET")
+        assert list(tgt.q) == pytest.approx(list(q), abs=1e-6)
+        assert command(c, m.MAV_CMD_NAV_LAND).result == 0
+        wait_msg(c, "HEARTBEAT", lambda h: h.autopilot == m.MAV_AUTOPILOT_PX4
+                 and not h.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED, timeout=20)
+        assert fresh(c, "EXTENDED_SYS_STATE").landed_state == m.MAV_LANDED_STATE_ON_GROUND
+        sitl.stop()
