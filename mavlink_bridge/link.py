@@ -138,14 +138,20 @@ class LinkMonitor:
         return float("inf") if self.last_heard is None else self.clock() - self.last_heard
 
 
-def _single_frame_id(data: bytes) -> int | None:
-    """The message id of a datagram that holds exactly one MAVLink 2 frame, else None."""
-    if len(data) < 12 or data[0] != 0xFD:
-        return None
-    length = 12 + data[1] + (13 if data[2] & 0x01 else 0)
-    if length != len(data):
-        return None
-    return data[7] | (data[8] << 8) | (data[9] << 16)
+def split_frames(data: bytes) -> list[tuple[int, bytes]] | None:
+    """A datagram of whole MAVLink 2 frames → [(message id, frame bytes)], without decoding;
+    None if it is anything else (MAVLink 1, garbage, a truncated frame)."""
+    out = []
+    i, n = 0, len(data)
+    while i < n:
+        if data[i] != 0xFD or i + 12 > n:
+            return None
+        end = i + 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        if end > n:
+            return None
+        out.append((data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16), data[i:end]))
+        i = end
+    return out
 
 
 def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None) -> list:
@@ -154,8 +160,8 @@ def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None)
     On UDP this reads the socket and parses each datagram directly (pymavlink's recv_match
     costs several times more per message, which matters in lockstep); on other transports
     it falls back to recv_match. BAD_DATA is returned too, for the caller to count.
-    With ``wanted`` (message ids), a datagram that is one frame of another id is not decoded:
-    its bytes go to ``skipped(data)`` (e.g. straight into a .tlog) instead.
+    With ``wanted`` (message ids), frames of other ids are not decoded: their bytes go to
+    ``skipped(frame)`` (e.g. straight into a .tlog) instead.
     """
     import select as _select
 
@@ -169,11 +175,16 @@ def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None)
             if not data:
                 break
             if wanted is not None:
-                mid = _single_frame_id(data)
-                if mid is not None and mid not in wanted:
+                frames = split_frames(data)
+                if frames is not None:
+                    keep = b"".join(f for mid, f in frames if mid in wanted)
                     if skipped is not None:
-                        skipped(data)
-                    continue
+                        for mid, f in frames:
+                            if mid not in wanted:
+                                skipped(f)
+                    if not keep:
+                        continue
+                    data = keep
             msgs = conn.mav.parse_buffer(data)
             if msgs:
                 out.extend(msgs)

@@ -56,6 +56,7 @@ GCS_STREAMS = {
     m.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
     m.MAVLINK_MSG_ID_HOME_POSITION: 0.5, m.MAVLINK_MSG_ID_ATTITUDE_TARGET: 5.0,
 }
+MAX_DATAGRAM = 1200       # bytes; more queued messages go out in the next datagram
 STREAMABLE = set(OFFBOARD_STREAMS)
 STATE_MSGS = {m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0, m.MAVLINK_MSG_ID_ATTITUDE: 1,
               m.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 2}     # index in encode_state's list
@@ -116,6 +117,7 @@ class Link:
         self.sock.bind(("127.0.0.1" if remote and remote[0].startswith("127.") else "0.0.0.0", local_port))
         self.sock.setblocking(False)
         self.remote = remote
+        self.out = bytearray()
         self.mav = codec(sysid, compid)
         if signing_key is not None:
             setup_signing(self.mav, signing_key)
@@ -138,10 +140,21 @@ class Link:
         self.earliest = min(self.next_due.values())
 
     def send(self, msg) -> None:
+        """Queue a message; ``flush`` sends the queue as one datagram (as PX4 packs a mavlink
+        iteration's messages), so a sample's position and attitude arrive together."""
+        data = msg.pack(self.mav)
+        if len(self.out) + len(data) > MAX_DATAGRAM:
+            self.flush()
+        self.out += data
+
+    def flush(self) -> None:
+        if not self.out:
+            return
+        data, self.out = bytes(self.out), bytearray()
         if self.remote is None:
             return
         try:
-            self.sock.sendto(msg.pack(self.mav), self.remote)
+            self.sock.sendto(data, self.remote)
         except OSError:
             pass      # nobody listening (ICMP refused): UDP, so nothing to do
 
@@ -361,7 +374,12 @@ class SitlServer:
             self.note_sample()
         if step - self._hb_step >= self.phys_hz or time.monotonic() - self._hb_wall >= 1.0:
             self.send_heartbeats()
+        self.flush()
         return sampled
+
+    def flush(self) -> None:
+        for link in self.links:
+            link.flush()
 
     def note_sample(self) -> None:
         ms = self.time_ms()
@@ -380,6 +398,7 @@ class SitlServer:
 
     # ------------------------------------------------------------------ incoming
     def poll(self, timeout: float) -> None:
+        self.flush()               # what is queued goes out before we wait
         socks = [link.sock for link in self.links]
         try:
             ready, _, _ = select.select(socks, [], [], max(0.0, timeout))
@@ -395,6 +414,7 @@ class SitlServer:
                 except OSError:
                     break
                 self.on_datagram(link, data, addr)
+                link.flush()       # ACKs and replies at once
 
     def on_datagram(self, link: Link, data: bytes, addr) -> None:
         c = self.count
@@ -800,6 +820,7 @@ class SitlServer:
         }
 
     def close(self) -> None:
+        self.flush()
         if self.opt.stats_out is not None:
             Path(self.opt.stats_out).write_text(json.dumps(self.stats(), indent=2) + "\n")
         for link in self.links:

@@ -203,3 +203,17 @@ def test_heartbeat_sender_keeps_its_period():
     assert sum(ticks) == 4 and ticks[0] and ticks[10] and ticks[20] and ticks[30]
     msg = codec(1, 1).parse_buffer(conn.sent[0])[0]
     assert msg.get_type() == "HEARTBEAT" and msg.type == 18        # MAV_TYPE_ONBOARD_CONTROLLER
+
+
+def test_split_frames_walks_a_datagram_without_decoding():
+    from mavlink_bridge.link import split_frames
+    mav = codec(1, 1)
+    a = mav.heartbeat_encode(2, 12, 0, 0, 3).pack(mav)
+    b = mav.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav)
+    assert split_frames(a + b) == [(0, a), (30, b)]
+    assert split_frames(a + b[:-1]) is None            # truncated
+    assert split_frames(b"\x00" + a) is None            # garbage first
+    signed = codec(1, 1)
+    setup_signing(signed, bytes(32))
+    c = signed.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(signed)
+    assert split_frames(c + a) == [(30, c), (0, a)]     # a signed frame is 13 bytes longer
