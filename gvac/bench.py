@@ -212,7 +212,7 @@ def findings(results, compute, scenarios) -> list[str]:
 
 def report(data: dict, scenarios) -> str:
     results, compute = data["results"], data["compute"]
-    out = [f"# GVAC benchmark", "",
+    out = ["# GVAC benchmark", "",
            f"Measured by `{data['command']}` on {data['date']}.", "",
            f"Machine: {data['machine']}. Seeds fixed by the scenarios; physics 1 kHz RK4, control at "
            "the scenario's rate (250 Hz unless named), in process. Errors: m for z, rad for angles. "

@@ -15,7 +15,6 @@ import sys
 from pathlib import Path
 
 from . import config
-from .cli import print_summary
 from .metrics import write_json
 
 

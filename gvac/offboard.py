@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import HeartbeatSender, LinkError, LinkMonitor, connect, mavlink2 as m, receive
+from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as m, receive
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)

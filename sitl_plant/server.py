@@ -24,7 +24,7 @@ import math
 import select
 import socket
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from mavlink_bridge import frames
@@ -33,7 +33,7 @@ from mavlink_bridge.messages import (
     MAIN_AUTO, MAIN_OFFBOARD, MODE_NAMES, SUB_AUTO_LAND, SUB_AUTO_LOITER, SUB_AUTO_TAKEOFF,
     InvalidMessage, Limits, decode_attitude_target, decode_torque_setpoint, encode_state,
     px4_custom_mode)
-from mavlink_bridge.types import AttitudeSetpoint, RateSetpoint, TorqueSetpoint
+from mavlink_bridge.types import RateSetpoint, TorqueSetpoint
 
 from .dynamics import derivative, rotor_wrench
 from .plant import Plant
@@ -607,8 +607,8 @@ class SitlServer:
         if not self.armed:
             self.statustext(m.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
             return m.MAV_RESULT_DENIED
-        alt = p[6]
-        lat0, lon0, alt0 = self.opt.home
+        alt = p[6]                         # AMSL [m], as MAVLink's NAV_TAKEOFF param 7
+        alt0 = self.opt.home[2]
         self.takeoff_alt_m = (alt - alt0) if math.isfinite(alt) and alt > alt0 else 2.5
         s = self.plant.true_state()
         self.hold_sp = (s.p_ned_m[0], s.p_ned_m[1], -self.takeoff_alt_m)

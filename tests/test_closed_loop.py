@@ -1,6 +1,5 @@
 """The article's scenario on the 6-DOF plant (issue 2 §6), in process."""
 import dataclasses
-import math
 
 import numpy as np
 import pytest

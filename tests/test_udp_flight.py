@@ -1,6 +1,5 @@
 """The controller and the SITL as separate processes over real UDP (issue 3 §5)."""
 import json
-import math
 import signal
 import subprocess
 import sys
