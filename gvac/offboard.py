@@ -12,6 +12,7 @@ stops commanding, says so and exits non-zero (the autopilot's failsafe takes ove
 """
 from __future__ import annotations
 
+import gc
 import math
 import struct
 import time
@@ -145,6 +146,9 @@ class OffboardNode:
     # ---------------------------------------------------------------- the flight
     def run(self) -> OffboardResult:
         self.wait_heartbeat()
+        # a real-time loop: move what exists now out of the collector's way, collect rarely
+        gc.freeze()
+        gc.set_threshold(50_000, 50, 100)
         period_us = 1e6 / self.control_rate_hz
         pending = [
             _Command(m.MAV_CMD_SET_MESSAGE_INTERVAL, [m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),

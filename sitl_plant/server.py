@@ -19,6 +19,7 @@ Clocks:
 """
 from __future__ import annotations
 
+import gc
 import json
 import math
 import select
@@ -219,6 +220,7 @@ class SitlServer:
         self.latencies_ms: list[float] = []
         self.cycles = 0
         self.late_or_missing = 0
+        self.late_stamps_ms: list[int] = []          # the first 100, for diagnosis
         self._meas_cache = None
         self._hb_wall = 0.0
         self._hb_step = -10**9
@@ -386,6 +388,8 @@ class SitlServer:
         prev = self.last_sample_ms
         if prev is not None and prev not in self.answered and self.counting():
             self.late_or_missing += 1
+            if len(self.late_stamps_ms) < 100:
+                self.late_stamps_ms.append(prev)
         self.answered.discard(prev)
         self.last_sample_ms = ms
         self.sample_wall[ms] = time.perf_counter()
@@ -742,6 +746,9 @@ class SitlServer:
                  f"{self.phys_hz:.0f} Hz; offboard link udp 127.0.0.1:{self.links[0].sock.getsockname()[1]}"
                  f" → {self.opt.offboard_remote[0]}:{self.opt.offboard_remote[1]}")
         self.send_heartbeats()
+        # a real-time loop: move what exists now out of the collector's way, collect rarely
+        gc.freeze()
+        gc.set_threshold(50_000, 50, 100)
         wall0 = time.perf_counter()
         step0 = 0
         try:
@@ -812,6 +819,7 @@ class SitlServer:
             "sim_time_s": self.t,
             "cycles": self.cycles,
             "late_or_missing_setpoints": self.late_or_missing,
+            "late_stamps_s": [ms / 1000.0 for ms in self.late_stamps_ms],
             "latency_ms_p50": pct(0.5), "latency_ms_p99": pct(0.99),
             "latency_ms_max": lat[-1] if lat else None,
             "counters": {k: getattr(self.count, k) for k in Counters.__dataclass_fields__},
