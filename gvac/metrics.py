@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mavlink_bridge import frames
+
 from .controller import CHANNELS
 
 # log columns, in order; errors in m (z) and rad (angles), true state (not the noisy one)
@@ -25,8 +27,6 @@ LOG_COLUMNS = (
 
 def log_row(t, ref, true_state, cmd, status) -> list[float]:
     """One log row from the control step at time t [s] (true state for the errors)."""
-    from mavlink_bridge import frames
-
     r, p, y = frames.quat_to_euler(true_state.q_ned_frd)
     alt = -true_state.p_ned_m[2]
     refs = (ref.altitude_m, *ref.euler_rad)
