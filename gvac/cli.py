@@ -111,7 +111,8 @@ def cmd_sitl(args) -> int:
                        gcs_remote=gcs, gcs_local_port=args.gcs_local_port, lockstep=args.lockstep,
                        loss_timeout_s=args.loss_timeout, signing_key=_signing_key(args.signing_key),
                        stats_out=Path(args.stats_out) if args.stats_out else None,
-                       max_sim_time_s=args.max_time, verbose=args.verbose)
+                       max_sim_time_s=args.max_time, verbose=args.verbose,
+                       lockstep_spin_s=args.spin_ms / 1000.0)
     try:
         server = SitlServer(plant, opts)
     except OSError as e:
@@ -140,7 +141,8 @@ def cmd_offboard(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     opts = OffboardOptions(connect=args.connect, output=args.output,
-                           signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog")
+                           signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog",
+                           spin_s=args.spin_ms / 1000.0)
     try:
         node = OffboardNode(vehicle, ctrl, scen, opts, args.control_rate or scen.control_rate_hz)
     except (LinkError, ValueError) as e:
@@ -216,6 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stats-out", default=None, metavar="FILE", help="write counters and latencies here on exit")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop at this sim time")
     p.add_argument("--verbose", action="store_true")
+    p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
+                   help="lockstep: busy-wait this long for a setpoint before sleeping (gvac fly: 2)")
     p.set_defaults(func=cmd_sitl)
 
     p = sub.add_parser("offboard", help="fly a scenario with GVAC against a MAVLink autopilot")
@@ -225,6 +229,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", choices=("torque", "rates"), default="torque",
                    help="torque: SET_ACTUATOR_CONTROL_TARGET (the full law); rates: SET_ATTITUDE_TARGET body rates")
     p.add_argument("--signing-key", default=None, metavar="FILE")
+    p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
+                   help="busy-wait this long for telemetry before sleeping (gvac fly --lockstep: 2)")
     p.add_argument("--out", default="out/offboard")
     p.set_defaults(func=cmd_offboard)
 

@@ -49,15 +49,16 @@ def fly(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     port = args.port or free_udp_port()
     mode = "--lockstep" if args.lockstep else "--realtime"
+    spin = ["--spin-ms", "2"] if args.lockstep and (os.cpu_count() or 1) >= 2 else []
     common = ["--scenario", str(args.scenario), "--vehicle", str(args.vehicle)]
     if args.physics_rate:
         common += ["--physics-rate", str(args.physics_rate)]
     sitl_cmd = [sys.executable, "-m", "gvac.cli", "sitl", mode, *common,
                 "--offboard", f"127.0.0.1:{port}", "--offboard-local-port", "0",
                 "--gcs", "127.0.0.1:14550", "--gcs-local-port", "0",
-                "--stats-out", str(out / "sitl_stats.json")]
+                "--stats-out", str(out / "sitl_stats.json"), *spin]
     off_cmd = [sys.executable, "-m", "gvac.cli", "offboard", *common, "--controller", str(args.controller),
-               "--output", args.output, "--connect", f"udpin:127.0.0.1:{port}", "--out", str(out)]
+               "--output", args.output, "--connect", f"udpin:127.0.0.1:{port}", "--out", str(out), *spin]
     if args.control_rate:
         off_cmd += ["--control-rate", str(args.control_rate)]
     print(f"gvac fly: SITL ({mode[2:]}) and offboard controller ({args.output}) on udp 127.0.0.1:{port}")

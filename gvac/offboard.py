@@ -62,6 +62,7 @@ class OffboardOptions:
     tlog: Path | None = None
     source_system: int = 255
     source_component: int = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
+    spin_s: float = 0.0                    # busy-wait for telemetry before sleeping (lockstep)
 
 
 @dataclass
@@ -274,7 +275,7 @@ class OffboardNode:
     def _recv(self, timeout: float):
         """The next message (or None after ``timeout``), logged to the .tlog."""
         if not self._inbox:
-            self._inbox.extend(receive(self.conn, timeout, WANTED, self._log_raw))
+            self._inbox.extend(receive(self.conn, timeout, WANTED, self._log_raw, self.opt.spin_s))
             if not self._inbox:
                 return None
         msg = self._inbox.popleft()

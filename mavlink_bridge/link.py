@@ -154,19 +154,28 @@ def split_frames(data: bytes) -> list[tuple[int, bytes]] | None:
     return out
 
 
-def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None) -> list:
+def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
+            spin_s: float = 0.0) -> list:
     """The messages that arrive within ``timeout`` [s] (at least one datagram's worth, or none).
 
     On UDP this reads the socket and parses each datagram directly (pymavlink's recv_match
     costs several times more per message, which matters in lockstep); on other transports
     it falls back to recv_match. BAD_DATA is returned too, for the caller to count.
     With ``wanted`` (message ids), frames of other ids are not decoded: their bytes go to
-    ``skipped(frame)`` (e.g. straight into a .tlog) instead.
+    ``skipped(frame)`` (e.g. straight into a .tlog) instead. ``spin_s`` > 0 busy-waits that
+    long before sleeping in select() (lockstep on a core of its own: a faster answer).
     """
     import select as _select
 
     if isinstance(conn, mavutil.mavudp):
-        ready, _, _ = _select.select([conn.port], [], [], max(0.0, timeout))
+        deadline = time.perf_counter() + spin_s
+        ready = False
+        while spin_s > 0.0 and time.perf_counter() < deadline:
+            ready, _, _ = _select.select([conn.port], [], [], 0.0)
+            if ready:
+                break
+        if not ready:
+            ready, _, _ = _select.select([conn.port], [], [], max(0.0, timeout))
         if not ready:
             return []
         out = []

@@ -76,6 +76,7 @@ class SitlOptions:
     component_id: int = 1
     lockstep: bool = False
     lockstep_wait_s: float = 0.5
+    lockstep_spin_s: float = 0.0        # busy-wait this long for a setpoint before sleeping
     loss_timeout_s: float = 1.0          # PX4 COM_OF_LOSS_T
     failsafe_hold_s: float = 2.0         # hold this long before landing
     disarm_after_land_s: float = 2.0     # PX4 COM_DISARM_LAND
@@ -401,6 +402,24 @@ class SitlServer:
         return self.armed and self.mode == (MAIN_OFFBOARD, 0)
 
     # ------------------------------------------------------------------ incoming
+    def spin(self, seconds: float) -> None:
+        """Busy-wait on the offboard link for the lockstep setpoint, up to ``seconds``: on a
+        core of its own this answers faster than a sleep in select() and the wake-up after it."""
+        if seconds <= 0.0:
+            return
+        self.flush()
+        link = self.links[0]
+        deadline = time.perf_counter() + seconds
+        while self.waiting_ms is not None and time.perf_counter() < deadline:
+            try:
+                data, addr = link.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:
+                return
+            self.on_datagram(link, data, addr)
+            link.flush()
+
     def poll(self, timeout: float) -> None:
         self.flush()               # what is queued goes out before we wait
         socks = [link.sock for link in self.links]
@@ -773,7 +792,9 @@ class SitlServer:
             if self.plant.steps % 10 == 0:      # commands also get in between samples
                 self.poll(0.0)
             return
-        self.poll(0.05)
+        self.spin(self.opt.lockstep_spin_s)
+        if self.waiting_ms is not None:
+            self.poll(0.05)
         if self.waiting_ms is None:
             self.physics_step()
             return
