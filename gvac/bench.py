@@ -254,7 +254,7 @@ def report(data: dict, scenarios) -> str:
     return "\n".join(out) + "\n"
 
 
-def plot_errors(vehicle, scen_name: str, ctrl_names, path: Path, logs: dict) -> None:
+def plot_errors(scen_name: str, ctrl_names, path: Path, logs: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -287,10 +287,9 @@ class BenchOptions:
 def run(opts: BenchOptions, argv_text: str) -> dict:
     vehicle = config.load("vehicle", "default")
     scenarios = QUICK_SCENARIOS if opts.quick else SCENARIOS
-    for name in CONTROLLERS:            # fail early on a bad preset
-        config.load("controller", name)
-    for name in scenarios:
-        config.load("scenario", name)
+    # every preset once, before anything runs (a bad one fails early)
+    ctrl_params = {name: config.load("controller", name) for name in CONTROLLERS}
+    scen_params = {name: config.load("scenario", name) for name in scenarios}
     opts.out.mkdir(parents=True, exist_ok=True)
     cases = [(c, s) for s in scenarios for c in CONTROLLERS]
     bar = None
@@ -300,8 +299,8 @@ def run(opts: BenchOptions, argv_text: str) -> dict:
     results = []
     logs: dict[str, dict[str, np.ndarray]] = {s: {} for s in scenarios}
     for c, s in cases:
-        scen = config.load("scenario", s)
-        res = simulate(vehicle, config.load("controller", c), scen, names=(c, s))
+        scen = scen_params[s]
+        res = simulate(vehicle, ctrl_params[c], scen, names=(c, s))
         logs[s][c] = res.log
         results += _metrics_from(res, c, s, scen)
         if bar is not None:
@@ -314,7 +313,7 @@ def run(opts: BenchOptions, argv_text: str) -> dict:
     if bar is not None:
         bar.close()
     for s in scenarios:
-        plot_errors(vehicle, s, CONTROLLERS, opts.out / f"errors_{s}.png", logs[s])
+        plot_errors(s, CONTROLLERS, opts.out / f"errors_{s}.png", logs[s])
     data = {"results": results, "compute": compute, "machine": machine(),
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "command": argv_text, "quick": opts.quick, "controllers": list(CONTROLLERS),
@@ -328,6 +327,7 @@ def run(opts: BenchOptions, argv_text: str) -> dict:
 
 
 def _metrics_from(res, c: str, s: str, scen) -> list[dict]:
+    """The four channels' bench rows of one simulation result."""
     steps = [d for d in scen.disturbances if d.kind == "step"]
     windows = [(d.start_s, d.start_s + d.duration_s + scen.gust_margin_s) for d in steps]
     starts = [d.start_s for d in scen.disturbances]
@@ -339,5 +339,5 @@ def _metrics_from(res, c: str, s: str, scen) -> list[dict]:
                             windows=windows, first_disturbance_s=min(starts) if starts else None,
                             duration_s=scen.duration_s)
         out.append({"controller": c, "scenario": s, "channel": ch,
-                    **{k: (None if v is None else _num(v)) for k, v in m.items()}})
+                    **{k: _num(v) for k, v in m.items()}})
     return out

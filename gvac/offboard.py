@@ -83,12 +83,11 @@ class _Command:
 class OffboardNode:
     def __init__(self, vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams,
                  options: OffboardOptions, control_rate_hz: float, log=print):
-        if options.output not in ("torque", "rates"):
-            raise ValueError(f"--output must be torque or rates, got {options.output!r}")
         self.opt = options
         self.scenario = scenario
         self.control_rate_hz = control_rate_hz
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
+        # before any socket: this also rejects an unknown output
         self.ctrl = make_controller(controller, vehicle_model(vehicle), options.output)
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,

@@ -2,19 +2,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+
+from sitl_plant.params import param  # noqa: F401  (re-exported: the project's one helper)
 
 GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
 INF = math.inf
-
-
-def param(default, unit: str = "", lo: float | None = None, hi: float | None = None,
-          doc: str = "", lo_open: bool = False, default_factory=None):
-    """A dataclass field carrying its unit and valid range [lo, hi] (lo exclusive if lo_open)."""
-    md = {"unit": unit, "min": lo, "max": hi, "doc": doc, "min_open": lo_open}
-    if default_factory is not None:
-        return field(default_factory=default_factory, metadata=md)
-    return field(default=default, metadata=md)
 
 
 @dataclass(frozen=True)

@@ -10,10 +10,15 @@ from dataclasses import dataclass, field
 
 
 def param(default, unit: str = "", lo: float | None = None, hi: float | None = None,
-          doc: str = "", lo_open: bool = False):
-    """A dataclass field carrying its unit and valid range [lo, hi] (lo exclusive if lo_open)."""
-    return field(default=default, metadata={"unit": unit, "min": lo, "max": hi,
-                                            "doc": doc, "min_open": lo_open})
+          doc: str = "", lo_open: bool = False, default_factory=None):
+    """A dataclass field carrying its unit and valid range [lo, hi] (lo exclusive if lo_open).
+
+    The one declaration helper of the project: gvac's parameter classes use it too, so the
+    metadata the loader reads has a single shape."""
+    md = {"unit": unit, "min": lo, "max": hi, "doc": doc, "min_open": lo_open}
+    if default_factory is not None:
+        return field(default_factory=default_factory, metadata=md)
+    return field(default=default, metadata=md)
 
 
 @dataclass(frozen=True)

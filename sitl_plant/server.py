@@ -411,14 +411,17 @@ class SitlServer:
         link = self.links[0]
         deadline = time.perf_counter() + seconds
         while self.waiting_ms is not None and time.perf_counter() < deadline:
-            try:
-                data, addr = link.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                continue
-            except OSError:
-                return
-            self.on_datagram(link, data, addr)
-            link.flush()
+            self.read_one(link)
+
+    def read_one(self, link: Link) -> bool:
+        """Handle one waiting datagram of ``link`` (and send its replies); False if none."""
+        try:
+            data, addr = link.sock.recvfrom(65535)
+        except OSError:            # BlockingIOError: nothing waiting; others: nothing usable
+            return False
+        self.on_datagram(link, data, addr)
+        link.flush()               # ACKs and replies at once
+        return True
 
     def poll(self, timeout: float) -> None:
         self.flush()               # what is queued goes out before we wait
@@ -430,14 +433,8 @@ class SitlServer:
         for s in ready:
             link = next(lnk for lnk in self.links if lnk.sock is s)
             for _ in range(256):
-                try:
-                    data, addr = s.recvfrom(65535)
-                except (BlockingIOError, InterruptedError):
+                if not self.read_one(link):
                     break
-                except OSError:
-                    break
-                self.on_datagram(link, data, addr)
-                link.flush()       # ACKs and replies at once
 
     def on_datagram(self, link: Link, data: bytes, addr) -> None:
         c = self.count
