@@ -27,6 +27,13 @@ def default_controller(args) -> str:
     return args.controller
 
 
+def load_setup(args):
+    """The vehicle, controller and scenario the command line names (ConfigError if bad)."""
+    from . import config
+    return (config.load("vehicle", args.vehicle), config.load("controller", args.controller),
+            config.load("scenario", args.scenario))
+
+
 def _positive(name: str, value: float | None) -> None:
     if value is not None and not value > 0.0:
         raise ConfigError(f"command line: {name}: must be > 0 Hz, got {value}")
@@ -50,16 +57,13 @@ def print_summary(metrics: dict, out: Path | None = None) -> None:
 
 
 def cmd_sim(args) -> int:
-    from . import config
     from .metrics import write_json, write_log_csv
     from .plot import plot_tracking
     from .sim import simulate
 
     _positive("--physics-rate", args.physics_rate)
     _positive("--control-rate", args.control_rate)
-    vehicle = config.load("vehicle", args.vehicle)
-    ctrl = config.load("controller", args.controller)
-    scen = config.load("scenario", args.scenario)
+    vehicle, ctrl, scen = load_setup(args)
     try:
         res = simulate(vehicle, ctrl, scen, physics_rate_hz=args.physics_rate,
                        control_rate_hz=args.control_rate, output=args.output, progress=not args.no_progress,
@@ -129,15 +133,12 @@ def cmd_sitl(args) -> int:
 def cmd_offboard(args) -> int:
     from mavlink_bridge.link import LinkError
 
-    from . import config
     from .metrics import write_json, write_log_csv
     from .offboard import OffboardError, OffboardNode, OffboardOptions
     from .plot import plot_tracking
 
     _positive("--control-rate", args.control_rate)
-    vehicle = config.load("vehicle", args.vehicle)
-    ctrl = config.load("controller", args.controller)
-    scen = config.load("scenario", args.scenario)
+    vehicle, ctrl, scen = load_setup(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     opts = OffboardOptions(connect=args.connect, output=args.output,

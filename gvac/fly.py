@@ -14,7 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from . import config
+from .cli import load_setup
 from .metrics import write_json
 
 
@@ -42,9 +42,7 @@ def free_udp_port() -> int:
 
 
 def fly(args) -> int:
-    scen = config.load("scenario", args.scenario)       # fail early, before any process
-    config.load("controller", args.controller)
-    config.load("vehicle", args.vehicle)
+    _, _, scen = load_setup(args)          # fail early, before any process
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     port = args.port or free_udp_port()
