@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def fly(out: Path, *args: str) -> dict:
-    r = subprocess.run([sys.executable, "-m", "gvac.cli", "fly", "--port", "0", "--out", str(out), *args],
+    r = subprocess.run([sys.executable, "-m", "gvac", "fly", "--port", "0", "--out", str(out), *args],
                        cwd=ROOT, capture_output=True, text=True)
     if r.returncode != 0:
         raise SystemExit(f"gvac fly {' '.join(args)} failed:\n{r.stdout}\n{r.stderr}")

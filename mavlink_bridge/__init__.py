@@ -1,5 +1,4 @@
-"""MAVLink bridge: connections, messages ↔ dataclasses, frame and unit conversions, signing.
-
-``frames`` and ``types`` are pure and import no pymavlink, so the controller and the
-plant can use them; ``link`` and ``messages`` hold everything that touches pymavlink.
+"""The wire: pymavlink connections and signing (``link``), MAVLink messages ↔ the
+dataclasses of ``flight_common.types`` (``messages``). The only package that imports
+pymavlink; it builds on ``flight_common`` and imports neither ``gvac`` nor ``sitl_plant``.
 """

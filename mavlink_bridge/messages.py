@@ -1,4 +1,4 @@
-"""MAVLink messages ↔ the dataclasses of ``mavlink_bridge.types`` (both ways), and PX4 modes.
+"""MAVLink messages ↔ the dataclasses of ``flight_common.types`` (both ways), and PX4 modes.
 
 Units on the wire are MAVLink's (ms/µs stamps, float32 SI fields, normalised thrust and
 torque); inside, SI and the dataclasses. Every decode checks finiteness and range and
@@ -9,9 +9,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from . import frames
-from .link import mavlink2 as m
-from .types import RateSetpoint, TorqueSetpoint, VehicleState, AttitudeSetpoint
+from flight_common import frames
+from flight_common.types import AttitudeSetpoint, RateSetpoint, TorqueSetpoint, VehicleState
+
+from .link import mavlink2 as mavlink
 
 # PX4 custom modes (px4_custom_mode.h): custom_mode = main << 16 | sub << 24
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 5, 6, 7
@@ -51,7 +52,7 @@ def _finite(name: str, *values: float) -> None:
 
 
 # -- telemetry -------------------------------------------------------------------------
-def encode_state(mav: "m.MAVLink", s: VehicleState) -> list:
+def encode_state(mav: "mavlink.MAVLink", s: VehicleState) -> list:
     """A state → ATTITUDE_QUATERNION, ATTITUDE and LOCAL_POSITION_NED (same stamp, ms)."""
     t_ms = int(round(s.time_s * 1000.0))
     r, p, y = frames.quat_to_euler(s.q_ned_frd)

@@ -15,12 +15,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
-from .params import VehicleParams
-
-# PX4 quad-x: 1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW.
-ROLL_SIGN = (-1.0, 1.0, 1.0, -1.0)   # τx = a Σ ROLL_SIGN_i T_i
-PITCH_SIGN = (1.0, -1.0, 1.0, -1.0)  # τy = a Σ PITCH_SIGN_i T_i
-YAW_SIGN = (1.0, 1.0, -1.0, -1.0)    # τz = κ Σ YAW_SIGN_i T_i
+from flight_common.vehicle import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, VehicleParams
 
 
 class RigidBodyConstants(NamedTuple):
@@ -39,7 +34,7 @@ class RigidBodyConstants(NamedTuple):
 
     @classmethod
     def from_params(cls, v: VehicleParams) -> "RigidBodyConstants":
-        return cls(v.mass_kg, v.gravity_mps2, *v.inertia_kgm2, v.arm_length_m / math.sqrt(2.0),
+        return cls(v.mass_kg, v.gravity_mps2, *v.inertia_kgm2, v.arm_projection_m,
                    v.yaw_moment_coeff_m, tuple(v.drag_linear_nspm), tuple(v.drag_quadratic_ns2pm2),
                    tuple(v.drag_angular_nmspr), v.motor_time_constant_s)
 
@@ -47,10 +42,11 @@ class RigidBodyConstants(NamedTuple):
 def rotor_wrench(c: RigidBodyConstants, t: Sequence[float]) -> tuple[float, float, float, float]:
     """Rotor thrusts [N] (PX4 order) → collective thrust [N] and body torques [N·m]."""
     t1, t2, t3, t4 = t
+    (r1, r2, r3, r4), (p1, p2, p3, p4), (y1, y2, y3, y4) = ROLL_SIGN, PITCH_SIGN, YAW_SIGN
     return (t1 + t2 + t3 + t4,
-            c.a * (-t1 + t2 + t3 - t4),
-            c.a * (t1 - t2 + t3 - t4),
-            c.kappa * (t1 + t2 - t3 - t4))
+            c.a * (r1 * t1 + r2 * t2 + r3 * t3 + r4 * t4),
+            c.a * (p1 * t1 + p2 * t2 + p3 * t3 + p4 * t4),
+            c.kappa * (y1 * t1 + y2 * t2 + y3 * t3 + y4 * t4))
 
 
 def derivative(x: Sequence[float], wrench: Sequence[float], f_ext_ned: Sequence[float],
@@ -140,6 +136,7 @@ def make_stepper(c: RigidBodyConstants):
     dq0, dq1, dq2 = c.dq
     da0, da1, da2 = c.da
     tau_m = c.tau_m
+    (r1, r2, r3, r4), (p1, p2, p3, p4), (y1, y2, y3, y4) = ROLL_SIGN, PITCH_SIGN, YAW_SIGN
     exp = math.exp
     sqrt = math.sqrt
 
@@ -159,9 +156,9 @@ def make_stepper(c: RigidBodyConstants):
             q = x[11] + h * k[11]
             r = x[12] + h * k[12]
         thrust = t1 + t2 + t3 + t4
-        tx = a * (-t1 + t2 + t3 - t4)
-        ty = a * (t1 - t2 + t3 - t4)
-        tz = kappa * (t1 + t2 - t3 - t4)
+        tx = a * (r1 * t1 + r2 * t2 + r3 * t3 + r4 * t4)
+        ty = a * (p1 * t1 + p2 * t2 + p3 * t3 + p4 * t4)
+        tz = kappa * (y1 * t1 + y2 * t2 + y3 * t3 + y4 * t4)
         xx, yy, zz = qx * qx, qy * qy, qz * qz
         xy, xz, yz = qx * qy, qx * qz, qy * qz
         wx, wy, wz = qw * qx, qw * qy, qw * qz

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from .dynamics import PITCH_SIGN, ROLL_SIGN, YAW_SIGN
-from .params import VehicleParams
+from flight_common.vehicle import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, VehicleParams
 
 
 class MixerResult(NamedTuple):
@@ -20,7 +19,7 @@ class MixerResult(NamedTuple):
 
 class Mixer:
     def __init__(self, vehicle: VehicleParams):
-        self.a = vehicle.arm_length_m / 2.0 ** 0.5
+        self.a = vehicle.arm_projection_m
         self.kappa = vehicle.yaw_moment_coeff_m
         self.t_min = vehicle.motor_thrust_min_n
         self.t_max = vehicle.motor_thrust_max_n

@@ -11,12 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavlink_bridge.types import VehicleState
+from flight_common.environment import DisturbanceParams, NoiseParams
+from flight_common.types import VehicleState
+from flight_common.vehicle import VehicleParams
 
 from .dynamics import RigidBodyConstants, make_stepper, rotor_wrench
-from .environment import DisturbanceParams, Disturbances, NoiseParams, Sensors
+from .environment import Disturbances, Sensors
 from .mixer import Mixer
-from .params import VehicleParams
 
 
 @dataclass(frozen=True)

@@ -8,13 +8,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="session")
 def vehicle():
-    from gvac import config
+    from gvac.apps import config
     return config.load("vehicle", "default")
 
 
 @pytest.fixture(scope="session")
 def tuned():
-    from gvac import config
+    from gvac.apps import config
     return config.load("controller", "tuned")
 
 

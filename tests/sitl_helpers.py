@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -11,8 +10,7 @@ import threading
 import time
 from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
+from mavlink_bridge.link import mavutil  # MAVLink 2 is chosen there, before pymavlink loads
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -31,7 +29,7 @@ class Sitl:
         self.port, self.gcs_port = free_port(), free_port()
         self.stats_path = tmp / f"sitl_stats_{self.port}.json"
         self.log_path = tmp / f"sitl_{self.port}.log"
-        cmd = [sys.executable, "-m", "gvac.cli", "sitl", "--lockstep" if lockstep else "--realtime",
+        cmd = [sys.executable, "-m", "gvac", "sitl", "--lockstep" if lockstep else "--realtime",
                "--scenario", scenario, "--offboard", f"127.0.0.1:{self.port}", "--offboard-local-port", "0",
                "--gcs", f"127.0.0.1:{self.gcs_port}", "--gcs-local-port", "0",
                "--stats-out", str(self.stats_path), *extra]

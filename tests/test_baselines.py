@@ -5,16 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from gvac import config
-from gvac.baselines import GeometricController, GeometricParams, PidController, PidParams
-from sitl_plant.px4_control import Px4Gains
-from gvac.controller import Reference
-from gvac.controllers import make_controller
-from gvac.metrics import LOG_COLUMNS
-from gvac.scenario import vehicle_model
-from gvac.sim import simulate
-from mavlink_bridge import frames
-from mavlink_bridge.types import VehicleState
+from gvac.apps import config
+from gvac.law.baselines import GeometricController, GeometricParams, PidController, PidParams
+from flight_common.px4_loops import Px4Gains
+from gvac.law.controller import Reference
+from gvac.law.registry import make_controller
+from gvac.apps.metrics import LOG_COLUMNS
+from gvac.law.params import vehicle_model
+from gvac.apps.sim import simulate
+from flight_common import frames
+from flight_common.types import VehicleState
 
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 
@@ -48,7 +48,7 @@ def test_gain_type_presets_differ_only_in_the_gain():
         assert p.roll.gain_v1.type == t and p.roll.gain_v1.k0 == base.roll.gain_v1.k0
         assert p.roll.l1 == base.roll.l1 and p.delta == base.delta
         # matched at 0.1: G(0.1) − k0 = 3 /s, as Type I's 300·0.1²
-        from gvac.gains import FunctionGain
+        from gvac.law.gains import FunctionGain
         assert FunctionGain(p.roll.gain_v1)(0.1) == pytest.approx(13.0, rel=1e-4)
         assert p.altitude.gain_v2.type == t
         assert FunctionGain(p.altitude.gain_v2)(0.01) == pytest.approx(FunctionGain(base.altitude.gain_v2)(0.01), rel=1e-4)

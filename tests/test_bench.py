@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from gvac.bench import CONTROLLERS, QUICK_SCENARIOS, channel_metrics
-from gvac.metrics import LOG_COLUMNS
+from gvac.apps.bench import CONTROLLERS, QUICK_SCENARIOS, channel_metrics
+from gvac.apps.metrics import LOG_COLUMNS
 
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
@@ -46,7 +46,7 @@ def test_channel_metrics_on_analytic_signals():
 @pytest.fixture(scope="module")
 def quick_bench(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    r = subprocess.run([sys.executable, "-m", "gvac.cli", "bench", "--quick", "--no-progress", "--out",
+    r = subprocess.run([sys.executable, "-m", "gvac", "bench", "--quick", "--no-progress", "--out",
                         str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     return out

@@ -3,13 +3,13 @@ import math
 
 import pytest
 
-from mavlink_bridge import frames
+from flight_common import frames
 from mavlink_bridge.link import LinkError, codec, load_signing_key, parse_url, setup_signing
 from mavlink_bridge.messages import (
     InvalidMessage, Limits, StateAssembler, decode_attitude_target, decode_torque_setpoint,
     encode_attitude_setpoint, encode_rate_setpoint, encode_state, encode_torque_setpoint,
     px4_custom_mode, px4_mode_of)
-from mavlink_bridge.types import AttitudeSetpoint, RateSetpoint, TorqueSetpoint, VehicleState
+from flight_common.types import AttitudeSetpoint, RateSetpoint, TorqueSetpoint, VehicleState
 
 LIM = Limits(32.0, (2.263, 2.263, 0.256))
 F32 = 1e-6       # float32 relative resolution, with margin

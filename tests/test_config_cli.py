@@ -7,14 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from gvac import config
+from gvac.apps import config
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.parametrize("kind", config.KINDS)
 def test_every_preset_loads(kind):
-    names = sorted(p.stem for p in (config.CONFIG_DIR / kind).glob("*.yaml"))
+    names = config.preset_names(kind)
     assert names
     for n in names:
         config.load(kind, n)
@@ -50,7 +50,7 @@ def test_channel_overrides_merge_over_defaults():
 def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path):
     bad = tmp_path / "s.yaml"
     bad.write_text("reference: {altitude_m: -5}\n")
-    r = subprocess.run([sys.executable, "-m", "gvac.cli", "sim", "--scenario", str(bad), "--out",
+    r = subprocess.run([sys.executable, "-m", "gvac", "sim", "--scenario", str(bad), "--out",
                         str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0
@@ -63,7 +63,7 @@ def test_cli_sim_writes_metrics_log_and_plot(tmp_path):
     scen = tmp_path / "short.yaml"
     scen.write_text("duration_s: 3.0\nsettle_after_s: 2.0\n")
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "gvac.cli", "sim", "--scenario", str(scen), "--out",
+    r = subprocess.run([sys.executable, "-m", "gvac", "sim", "--scenario", str(scen), "--out",
                         str(out), "--control-rate", "500"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
@@ -73,13 +73,13 @@ def test_cli_sim_writes_metrics_log_and_plot(tmp_path):
     assert (out / "tracking.png").read_bytes()[:4] == b"\x89PNG"
 
 
-PURE = ("gains", "law", "channel", "controller", "params")
+PURE = sorted(p.stem for p in (ROOT / "gvac" / "law").glob("*.py"))
 FORBIDDEN = {"socket", "time", "pymavlink", "asyncio", "datetime", "select", "threading"}
 
 
 @pytest.mark.parametrize("mod", PURE)
 def test_control_law_modules_import_no_io_and_no_clock(mod):
-    tree = ast.parse((ROOT / "gvac" / f"{mod}.py").read_text())
+    tree = ast.parse((ROOT / "gvac" / "law" / f"{mod}.py").read_text())
     for node in ast.walk(tree):
         names = []
         if isinstance(node, ast.Import):
@@ -87,11 +87,11 @@ def test_control_law_modules_import_no_io_and_no_clock(mod):
         elif isinstance(node, ast.ImportFrom) and node.level == 0:
             names = [node.module]
         for n in names:
-            assert n.split(".")[0] not in FORBIDDEN, f"gvac/{mod}.py imports {n}"
+            assert n.split(".")[0] not in FORBIDDEN, f"gvac/law/{mod}.py imports {n}"
 
 
 def test_importing_the_controller_loads_no_pymavlink_or_socket():
-    code = ("import sys, gvac.controller; "
+    code = ("import sys, gvac.law.registry; "
             "print(sorted(m for m in ('pymavlink', 'socket') if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.stdout.strip() == "[]", r.stdout + r.stderr

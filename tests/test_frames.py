@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from mavlink_bridge import frames
+from flight_common import frames
 
 ANGLES = [(0.0, 0.0, 0.0), (0.3, -0.2, 1.0), (-1.2, 0.7, -2.5), (0.5, 0.5, 0.5), (3.0, -1.4, 3.1)]
 

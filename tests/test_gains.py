@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from gvac.gains import FunctionGain, gain_base
-from gvac.params import GAIN_TYPES, GainParams
+from gvac.law.gains import FunctionGain, gain_base
+from gvac.law.params import GAIN_TYPES, GainParams
 
 LAM = 3.0
 PI_ = 0.7

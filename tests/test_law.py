@@ -4,9 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from gvac.channel import Channel
-from gvac.law import CommandFilter, FuzzyBasis, delta_schedule, smooth_sign
-from gvac.params import ChannelParams, DeltaParams, FuzzyParams, GainParams
+from gvac.law.channel import Channel
+from gvac.law.adaptive import FuzzyBasis, delta_schedule, smooth_sign
+from gvac.law.filter import CommandFilter
+from gvac.law.params import ChannelParams, DeltaParams, FuzzyParams, GainParams
 
 DT = 1e-3
 
@@ -158,7 +159,7 @@ def test_delta_to_zero_brings_back_chatter_and_a_floor_prevents_it():
 def test_expm3_matches_scipy():
     from scipy.linalg import expm
 
-    from gvac.law import expm3
+    from gvac.law.filter import expm3
     rng = np.random.default_rng(1)
     for scale in (0.01, 1.0, 40.0):
         a = rng.standard_normal((3, 3)) * scale

@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from mavlink_bridge import frames
+from flight_common import frames
 from sitl_plant.dynamics import RigidBodyConstants, derivative, make_stepper, rk4_step, rotor_wrench
-from sitl_plant.environment import DisturbanceParams, NoiseParams
+from flight_common.environment import DisturbanceParams, NoiseParams
 from sitl_plant.mixer import Mixer
-from sitl_plant.params import VehicleParams
+from flight_common.vehicle import VehicleParams
 from sitl_plant.plant import Plant
 
 V = VehicleParams()

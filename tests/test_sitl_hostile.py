@@ -55,9 +55,10 @@ EXPECTED = {   # what each hostile datagram must count, exactly
 
 def test_each_hostile_datagram_is_counted_where_it_belongs():
     """The server's datagram path in process (no loop, no timing): exact counts, no state change."""
-    from sitl_plant.params import VehicleParams
+    from flight_common.vehicle import VehicleParams
     from sitl_plant.plant import Plant
-    from sitl_plant.server import Counters, SitlOptions, SitlServer
+    from sitl_plant.intake import Counters
+    from sitl_plant.server import SitlOptions, SitlServer
 
     srv = SitlServer(Plant(VehicleParams()), SitlOptions(offboard_local_port=0, gcs_remote=None),
                      log=lambda *a: None)
@@ -68,7 +69,7 @@ def test_each_hostile_datagram_is_counted_where_it_belongs():
             srv.on_datagram(srv.links[0], data, ("127.0.0.1", 9))
             delta = {k: getattr(srv.count, k) - before[k] for k in rejected if getattr(srv.count, k) != before[k]}
             assert delta == EXPECTED[name], name
-        assert not srv.armed and srv.mode_name() == "AUTO.LOITER" and srv.links[0].remote[1] == 14540
+        assert not srv.commander.armed and srv.commander.mode_name() == "AUTO.LOITER" and srv.links[0].remote[1] == 14540
         assert srv.plant.x == Plant(VehicleParams()).x
     finally:
         srv.opt.stats_out = None

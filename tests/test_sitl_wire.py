@@ -113,7 +113,7 @@ def test_arming_in_offboard_without_a_stream_is_refused_with_a_reason(tmp_path):
 
 def test_attitude_setpoints_and_the_autopilots_own_takeoff_and_land(tmp_path):
     """SET_ATTITUDE_TARGET with a quaternion (PX4's attitude path), NAV_TAKEOFF and NAV_LAND."""
-    from mavlink_bridge import frames
+    from flight_common import frames
     with Sitl(tmp_path) as sitl:
         c = listen(sitl.port)
         heartbeat(c)

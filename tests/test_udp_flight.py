@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from gvac import config
-from gvac.metrics import LOG_COLUMNS, read_log_csv
-from gvac.sim import simulate
+from gvac.apps import config
+from gvac.apps.metrics import LOG_COLUMNS, read_log_csv
+from gvac.apps.sim import simulate
 from sitl_helpers import ROOT, Sitl, fresh, listen, mavutil, wait_msg
 
 m = mavutil.mavlink
@@ -19,7 +19,7 @@ ANGLES = ("roll", "pitch", "yaw")
 
 
 def gvac(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "gvac.cli", *args], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "gvac", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -114,7 +114,7 @@ def test_controller_killed_mid_flight_fails_safe(tmp_path):
     with Sitl(tmp_path) as sitl:
         gcs = listen(sitl.gcs_port)
         wait_msg(gcs, "HEARTBEAT")
-        ctl = subprocess.Popen([sys.executable, "-m", "gvac.cli", "offboard", "--connect",
+        ctl = subprocess.Popen([sys.executable, "-m", "gvac", "offboard", "--connect",
                                 f"udpin:127.0.0.1:{sitl.port}", "--out", str(tmp_path / "o")],
                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
@@ -156,7 +156,7 @@ def test_controller_killed_mid_flight_fails_safe(tmp_path):
 def test_controller_stops_and_exits_non_zero_on_stale_telemetry(tmp_path):
     sitl = Sitl(tmp_path)
     with sitl:
-        ctl = subprocess.Popen([sys.executable, "-m", "gvac.cli", "offboard", "--connect",
+        ctl = subprocess.Popen([sys.executable, "-m", "gvac", "offboard", "--connect",
                                 f"udpin:127.0.0.1:{sitl.port}", "--out", str(tmp_path / "o")],
                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         for line in ctl.stdout:

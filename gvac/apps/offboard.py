@@ -22,22 +22,22 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as m, receive
+from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, receive
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)
-from mavlink_bridge.types import RateSetpoint, TorqueSetpoint, VehicleState
-from sitl_plant.params import VehicleParams
+from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
+from flight_common.vehicle import VehicleParams
 
-from .config import ScenarioParams
-from .controllers import AnyControllerParams, make_controller
+from ..law.params import vehicle_model
+from ..law.registry import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
-from .scenario import reference_at, vehicle_model
+from .scenario import ScenarioParams, reference_at
 
 # what this process reads; other telemetry is logged, not decoded
-WANTED = frozenset({m.MAVLINK_MSG_ID_HEARTBEAT, m.MAVLINK_MSG_ID_COMMAND_ACK, m.MAVLINK_MSG_ID_STATUSTEXT,
-                    m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
-RESULT_NAMES = {v: k for k, v in vars(m).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
+WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
+RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
 
 class OffboardError(RuntimeError):
@@ -123,10 +123,10 @@ class OffboardNode:
         while time.monotonic() < deadline:
             self.heartbeat.tick()
             msg = self._recv(0.2)
-            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != m.MAV_AUTOPILOT_INVALID:
+            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
                 self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
-                         f"({'PX4' if msg.autopilot == m.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
+                         f"({'PX4' if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
                          f"{self.opt.connect}")
                 return
         raise OffboardError(f"no autopilot HEARTBEAT on {self.opt.connect} within "
@@ -151,8 +151,8 @@ class OffboardNode:
         gc.set_threshold(50_000, 50, 100)
         period_us = 1e6 / self.control_rate_hz
         pending = [
-            _Command(m.MAV_CMD_SET_MESSAGE_INTERVAL, [m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
-            _Command(m.MAV_CMD_SET_MESSAGE_INTERVAL, [m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
+            _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
+            _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
         ]
         phase = "streams"
         prestream_from = None
@@ -182,19 +182,19 @@ class OffboardNode:
                 continue
             kind = msg.get_type()
             if kind == "COMMAND_ACK" and cmd is not None and msg.command == cmd.command:
-                if msg.result == m.MAV_RESULT_IN_PROGRESS:
+                if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
                     continue
-                if msg.result != m.MAV_RESULT_ACCEPTED:
+                if msg.result != mavlink.MAV_RESULT_ACCEPTED:
                     why = f" ({self.last_text})" if self.last_text else ""
                     raise OffboardError(f"{cmd.name}: refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
                 self.say(f"[offboard] {cmd.name}: accepted")
                 done, cmd = cmd, None
-                if done.command == m.MAV_CMD_DO_SET_MODE:
-                    pending.append(_Command(m.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
+                if done.command == mavlink.MAV_CMD_DO_SET_MODE:
+                    pending.append(_Command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
                     phase = "arming"
-                elif done.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
+                elif done.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                     phase = "flying"
-                elif done.command == m.MAV_CMD_NAV_LAND:
+                elif done.command == mavlink.MAV_CMD_NAV_LAND:
                     phase = "landing"
                 continue
             if kind == "STATUSTEXT":
@@ -203,7 +203,7 @@ class OffboardNode:
                 continue
             if kind == "HEARTBEAT" and self.target and msg.get_srcSystem() == self.target[0] \
                     and msg.get_srcComponent() == self.target[1]:
-                self.autopilot_armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.autopilot_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.autopilot_mode = px4_mode_of(msg.custom_mode)
                 self.armed_seen |= self.autopilot_armed
                 if phase == "flying" and self.autopilot_mode[0] != MAIN_OFFBOARD:
@@ -232,7 +232,7 @@ class OffboardNode:
                 t = state.time_s - t_start
                 if phase == "flying" and t >= scen.duration_s - 1e-9:
                     wall = time.perf_counter() - wall0
-                    pending.append(_Command(m.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
+                    pending.append(_Command(mavlink.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
                     phase = "land-requested"      # fly the last reference until AUTO.LAND
                     t_land = state.time_s
                 ref = reference_at(scen.reference, min(t, scen.duration_s))
@@ -248,8 +248,8 @@ class OffboardNode:
                     phase = "prestream"
                     prestream_from = state.time_s
                 elif phase == "prestream" and state.time_s - prestream_from >= self.opt.prestream_s:
-                    pending.append(_Command(m.MAV_CMD_DO_SET_MODE,
-                                            [m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0], "OFFBOARD"))
+                    pending.append(_Command(mavlink.MAV_CMD_DO_SET_MODE,
+                                            [mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0], "OFFBOARD"))
                     phase = "offboard-requested"
                 elif phase == "landing" and t_land is not None and state.time_s - t_land > self.opt.land_timeout_s:
                     raise OffboardError(f"not disarmed {self.opt.land_timeout_s:.0f} s after NAV_LAND")

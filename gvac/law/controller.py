@@ -8,12 +8,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mavlink_bridge import frames
-from mavlink_bridge.types import VehicleState
+from flight_common import frames
+from flight_common.types import VehicleState
 
+from .adaptive import delta_schedule
 from .channel import Channel, ChannelStatus
-from .law import delta_schedule
 from .params import ControllerParams, VehicleModel
+from .stepclock import StepClock
 
 CHANNELS = ("z", "roll", "pitch", "yaw")
 
@@ -76,22 +77,11 @@ class QuadrotorController:
     def reset(self) -> None:
         for c in self.channels:
             c.reset()
-        self._t0: float | None = None
-        self._t_prev: float | None = None
+        self.clock = StepClock(self.params.nominal_dt_s, self.params.dt_max_s)
 
     def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
-        p, m = self.params, self.model
-        if self._t0 is None:
-            self._t0 = state.time_s
-            dt = p.nominal_dt_s
-        else:
-            dt = state.time_s - self._t_prev
-            if not dt > 0.0:      # repeated or out-of-order stamp: no integration
-                dt = 0.0
-            elif dt > p.dt_max_s:
-                dt = p.dt_max_s
-        self._t_prev = state.time_s
-        t = state.time_s - self._t0
+        p, model = self.params, self.model
+        t, dt = self.clock.tick(state.time_s)
         delta = delta_schedule(p.delta, t)
 
         roll, pitch, yaw = frames.quat_to_euler(state.q_ned_frd)
@@ -99,11 +89,11 @@ class QuadrotorController:
         alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
         cc = max(math.cos(roll) * math.cos(pitch), self._cos_min)
         ch_z, ch_r, ch_p, ch_y = self.channels
-        tq = m.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
-        sz = ch_z.update(alt, alt_rate, ref.altitude_m, ref.altitude_rate_mps, cc / m.mass_kg,
-                         -m.gravity_mps2, delta, dt, m.thrust_min_n, m.thrust_max_n)
+        tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
+        sz = ch_z.update(alt, alt_rate, ref.altitude_m, ref.altitude_rate_mps, cc / model.mass_kg,
+                         -model.gravity_mps2, delta, dt, model.thrust_min_n, model.thrust_max_n)
         e, ed = ref.euler_rad, ref.euler_rate_radps
-        j = m.inertia_kgm2
+        j = model.inertia_kgm2
         sr = ch_r.update(roll, rates[0], e[0], ed[0], 1.0 / j[0], 0.0, delta, dt, -tq[0], tq[0])
         sp = ch_p.update(pitch, rates[1], e[1], ed[1], 1.0 / j[1], 0.0, delta, dt, -tq[1], tq[1])
         sy = ch_y.update(yaw, rates[2], e[2], ed[2], 1.0 / j[2], 0.0, delta, dt, -tq[2], tq[2])

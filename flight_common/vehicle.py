@@ -1,24 +1,20 @@
-"""Vehicle parameters of the SITL plant, each declared once with unit and range.
+"""The vehicle description: a quadrotor in X layout, body FRD, and its rotor layout.
 
-The metadata (``unit``, ``min``, ``max``, ``doc``) is read by the YAML loader
-(``gvac.config``), which rejects unknown keys and out-of-range values.
+Rotor order and spin follow PX4's quad-x; the signs below say how each rotor's thrust
+enters the body torques. The plant's dynamics and mixer, the telemetry and the controllers'
+vehicle model all read them from here.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
+from .params import param
 
-def param(default, unit: str = "", lo: float | None = None, hi: float | None = None,
-          doc: str = "", lo_open: bool = False, default_factory=None):
-    """A dataclass field carrying its unit and valid range [lo, hi] (lo exclusive if lo_open).
-
-    The one declaration helper of the project: gvac's parameter classes use it too, so the
-    metadata the loader reads has a single shape."""
-    md = {"unit": unit, "min": lo, "max": hi, "doc": doc, "min_open": lo_open}
-    if default_factory is not None:
-        return field(default_factory=default_factory, metadata=md)
-    return field(default=default, metadata=md)
+# PX4 quad-x: 1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW.
+ROLL_SIGN = (-1.0, 1.0, 1.0, -1.0)   # τx = a Σ ROLL_SIGN_i T_i, a = l/√2
+PITCH_SIGN = (1.0, -1.0, 1.0, -1.0)  # τy = a Σ PITCH_SIGN_i T_i
+YAW_SIGN = (1.0, 1.0, -1.0, -1.0)    # τz = κ Σ YAW_SIGN_i T_i
 
 
 @dataclass(frozen=True)
@@ -59,9 +55,14 @@ class VehicleParams:
         return 4.0 * self.motor_thrust_min_n
 
     @property
+    def arm_projection_m(self) -> float:
+        """a = l/√2 [m]: the lever of each rotor about the roll and pitch axes (X layout)."""
+        return self.arm_length_m / math.sqrt(2.0)
+
+    @property
     def torque_max_nm(self) -> tuple[float, float, float]:
         """Per-axis maximum body torque [N·m] (one side at full, the other at idle)."""
-        a = self.arm_length_m / math.sqrt(2.0)
+        a = self.arm_projection_m
         span = self.motor_thrust_max_n - self.motor_thrust_min_n
         return (2.0 * span * a, 2.0 * span * a, 2.0 * span * self.yaw_moment_coeff_m)
 
@@ -72,6 +73,5 @@ class VehicleParams:
     def scaled(self, mass_scale: float = 1.0,
                inertia_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> "VehicleParams":
         """A copy with mass and inertia scaled (parameter-mismatch scenarios)."""
-        from dataclasses import replace
         return replace(self, mass_kg=self.mass_kg * mass_scale,
                        inertia_kgm2=tuple(j * s for j, s in zip(self.inertia_kgm2, inertia_scale)))

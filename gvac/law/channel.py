@@ -4,10 +4,11 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from mavlink_bridge.frames import wrap_pi
+from flight_common.frames import wrap_pi
 
+from .adaptive import FuzzyBasis, smooth_sign
+from .filter import CommandFilter
 from .gains import FunctionGain
-from .law import CommandFilter, FuzzyBasis, smooth_sign
 from .params import ChannelParams
 
 

@@ -1,14 +1,22 @@
-"""``gvac`` command line: sim (and, with the MAVLink tooling, sitl, offboard, fly, bench)."""
+"""``gvac`` command line: sim, sitl, offboard, fly and bench (each imports what it needs)."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
-from .config import ConfigError
+from .config import CONFIG_DIR_ENV, ConfigError, load_setup
+
+
+def _add_config_dir(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config-dir", default=None, metavar="DIR",
+                   help=f"a folder of your own presets (DIR/vehicle, DIR/controller, DIR/scenario), "
+                        f"searched before the packaged ones; the same as {CONFIG_DIR_ENV}=DIR")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
+    _add_config_dir(p)
     p.add_argument("--scenario", default="paper", help="scenario preset name or YAML path")
     p.add_argument("--controller", default=None,
                    help="controller preset name or YAML path (default: tuned, or tuned-rates "
@@ -25,13 +33,6 @@ def default_controller(args) -> str:
     if args.controller is None:
         args.controller = "tuned-rates" if getattr(args, "output", "torque") == "rates" else "tuned"
     return args.controller
-
-
-def load_setup(args):
-    """The vehicle, controller and scenario the command line names (ConfigError if bad)."""
-    from . import config
-    return (config.load("vehicle", args.vehicle), config.load("controller", args.controller),
-            config.load("scenario", args.scenario))
 
 
 def _positive(name: str, value: float | None) -> None:
@@ -172,7 +173,7 @@ def cmd_offboard(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import BenchOptions, run
 
-    docs = None if args.docs == "none" else Path(args.docs)
+    docs = None if args.docs is None else Path(args.docs)
     argv_text = "gvac bench " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else "gvac bench"
     data = run(BenchOptions(Path(args.out), args.quick, docs, not args.no_progress), argv_text)
     print((Path(args.out) / "BENCH.md").read_text().split("## Compute")[0])
@@ -221,6 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--verbose", action="store_true")
     p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
                    help="lockstep: busy-wait this long for a setpoint before sleeping (gvac fly: 2)")
+    _add_config_dir(p)
     p.set_defaults(func=cmd_sitl)
 
     p = sub.add_parser("offboard", help="fly a scenario with GVAC against a MAVLink autopilot")
@@ -238,8 +240,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="every controller on every scenario, in process: figures and a report")
     p.add_argument("--out", default="out/bench")
     p.add_argument("--quick", action="store_true", help="3 scenarios instead of 9 (under 2 minutes)")
-    p.add_argument("--docs", default="docs/benchmarks.md", metavar="FILE|none",
-                   help="the full run also writes its report here (default: docs/benchmarks.md)")
+    p.add_argument("--docs", default=None, metavar="FILE",
+                   help="the full run also writes its report here (e.g. docs/benchmarks.md); "
+                        "without it nothing is written outside --out")
+    _add_config_dir(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_bench)
 
@@ -257,6 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "config_dir", None):
+        os.environ[CONFIG_DIR_ENV] = str(Path(args.config_dir).resolve())   # children see it too
     if hasattr(args, "controller"):
         default_controller(args)
     try:

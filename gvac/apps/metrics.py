@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge import frames
+from flight_common import frames
 
-from .controller import CHANNELS
+from ..law.controller import CHANNELS
 
 # log columns, in order; errors in m (z) and rad (angles), true state (not the noisy one)
 LOG_COLUMNS = (

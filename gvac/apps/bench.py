@@ -28,11 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..law.controller import CHANNELS
+from ..law.params import vehicle_model
+from ..law.registry import make_controller
 from . import config
-from .controller import CHANNELS
-from .controllers import make_controller
 from .metrics import LOG_COLUMNS
-from .scenario import reference_at, vehicle_model
+from .scenario import reference_at
 from .sim import make_plant, simulate
 
 CONTROLLERS = ("pid", "geometric", "static", "gvac-I", "gvac-II", "gvac-III", "gvac-IV", "gvac-V", "gvac-VI")

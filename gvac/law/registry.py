@@ -1,4 +1,4 @@
-"""Controller kinds: the parameter class of each, and the factory that builds one.
+"""The controller kinds: the parameter class of each, and the factory that builds one.
 
 A controller YAML names its kind with ``kind:`` (``gvac`` when absent): ``gvac``
 (``params.ControllerParams``), ``pid`` (``baselines.PidParams``), ``geometric``

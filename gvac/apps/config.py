@@ -4,8 +4,11 @@ Every key is a dataclass field declared once with its unit and range; the loader
 unknown keys, wrong types and out-of-range values with one line naming the file, the key
 and the reason (``ConfigError``), and builds nothing in that case.
 
-A name (``paper``) resolves to ``config/<kind>/<name>.yaml``; anything with a path
-separator or a ``.yaml``/``.yml`` suffix is read as a path.
+A name (``paper``) resolves to ``<dir>/<kind>/<name>.yaml`` in the first of these folders that
+has it: the folder named by the environment variable ``GVAC_CONFIG_DIR`` (the command line's
+``--config-dir`` sets it, so that child processes see it too), then the presets packaged with
+gvac (``gvac/presets``, package data). Anything with a path separator or a ``.yaml``/``.yml``
+suffix is read as a path.
 
 Any file may start from a preset with ``extends: NAME`` and override keys of it (mappings are
 merged key by key). Controller files may hold a ``defaults`` channel mapping merged under each of
@@ -16,17 +19,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import typing
 from pathlib import Path
 
 import yaml
 
-from sitl_plant.environment import DisturbanceParams, NoiseParams
-from sitl_plant.params import VehicleParams
+from flight_common.vehicle import VehicleParams
 
-from .params import ControllerParams, param
+from ..law.params import ControllerParams
+from .scenario import ScenarioParams
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
+CONFIG_DIR_ENV = "GVAC_CONFIG_DIR"
 KINDS = ("vehicle", "controller", "scenario")
 CHANNEL_KEYS = ("altitude", "roll", "pitch", "yaw")
 GAIN_KEYS = ("gain_v1", "gain_zeta1", "gain_v2", "gain_zeta2")
@@ -36,45 +41,33 @@ class ConfigError(ValueError):
     """A configuration that cannot be used; the message names file, key and reason."""
 
 
-@dataclasses.dataclass(frozen=True)
-class ReferenceParams:
-    """Z_d constant; φ_d, θ_d, ψ_d = offset + amplitude·sin(2πt/period) (the article's form)."""
-    altitude_m: float = param(0.7, "m", 0.0, 1000.0)
-    attitude_amplitude_rad: tuple[float, float, float] = param((0.5, 0.5, 0.5), "rad", 0.0, 1.2)
-    attitude_period_s: float = param(5.0, "s", 0.0, None, lo_open=True)
-    attitude_offset_rad: tuple[float, float, float] = param((0.0, 0.0, 0.0), "rad", -3.2, 3.2)
-
-
-@dataclasses.dataclass(frozen=True)
-class MismatchParams:
-    """The true plant against what the controller is told: plant = nominal × scale."""
-    mass_scale: float = param(1.0, "", 0.1, 10.0)
-    inertia_scale: tuple[float, float, float] = param((1.0, 1.0, 1.0), "", 0.1, 10.0)
-
-
-@dataclasses.dataclass(frozen=True)
-class ScenarioParams:
-    duration_s: float = param(30.0, "s", 0.0, 3600.0, lo_open=True)
-    settle_after_s: float = param(10.0, "s", 0.0)
-    seed: int = param(0, "", 0)
-    physics_rate_hz: float = param(1000.0, "Hz", 10.0, 100000.0)
-    control_rate_hz: float = param(250.0, "Hz", 1.0, 10000.0)
-    latency_s: float = param(0.0, "s", 0.0, 1.0, doc="delay from state sample to setpoint applied")
-    gust_margin_s: float = param(1.0, "s", 0.0, doc="time after a gust still counted as disturbed")
-    reference: ReferenceParams = param(None, default_factory=ReferenceParams)
-    disturbances: tuple[DisturbanceParams, ...] = param((), doc="list of disturbances")
-    noise: NoiseParams = param(None, default_factory=NoiseParams)
-    mismatch: MismatchParams = param(None, default_factory=MismatchParams)
-
-
 ROOT_TYPES = {"vehicle": VehicleParams, "controller": ControllerParams, "scenario": ScenarioParams}
+
+
+def search_dirs() -> list[Path]:
+    """The folders searched for preset names, first match wins (see the module docstring)."""
+    user = os.environ.get(CONFIG_DIR_ENV)
+    if user:
+        d = Path(user)
+        if not d.is_dir():
+            raise ConfigError(f"{CONFIG_DIR_ENV}={user}: no such folder")
+        return [d, PRESET_DIR]
+    return [PRESET_DIR]
+
+
+def preset_names(kind: str) -> list[str]:
+    return sorted({p.stem for d in search_dirs() for p in (d / kind).glob("*.yaml")})
 
 
 def resolve(kind: str, name_or_path: str | Path) -> Path:
     s = str(name_or_path)
     if "/" in s or s.endswith((".yaml", ".yml")):
         return Path(s)
-    return CONFIG_DIR / kind / f"{s}.yaml"
+    for d in search_dirs():
+        p = d / kind / f"{s}.yaml"
+        if p.is_file():
+            return p
+    return PRESET_DIR / kind / f"{s}.yaml"
 
 
 def load(kind: str, name_or_path: str | Path):
@@ -83,10 +76,16 @@ def load(kind: str, name_or_path: str | Path):
         raise ValueError(f"kind must be one of {KINDS}")
     path = resolve(kind, name_or_path)
     if not path.is_file():
-        avail = sorted(p.stem for p in (CONFIG_DIR / kind).glob("*.yaml"))
+        avail = preset_names(kind)
         raise ConfigError(f"{path}: no such {kind} file (presets: {', '.join(avail) or 'none'})")
     data = _read_with_extends(kind, path, ())
     return build(kind, data, str(path))
+
+
+def load_setup(args):
+    """The vehicle, controller and scenario a command line names (ConfigError if bad)."""
+    return (load("vehicle", args.vehicle), load("controller", args.controller),
+            load("scenario", args.scenario))
 
 
 def _read_yaml(path: Path) -> dict:
@@ -118,7 +117,7 @@ def build(kind: str, data, source: str = "<dict>"):
         raise ConfigError(f"{source}: top level: expected a mapping, got {type(data).__name__}")
     root = ROOT_TYPES[kind]
     if kind == "controller":
-        from .controllers import KINDS as CONTROLLER_KINDS
+        from ..law.registry import KINDS as CONTROLLER_KINDS
         data = dict(data)
         ckind = data.pop("kind", "gvac")
         if ckind not in CONTROLLER_KINDS:

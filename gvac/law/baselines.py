@@ -6,7 +6,7 @@ ControllerStatus)``, ``reset()``. Pure math, no I/O, no clock.
   feed-forward) → rate PID with derivative on the measured rate and integrator limits, at
   PX4's default gains on normalised torque, scaled by the vehicle's per-axis τ_max. The
   attitude and rate stages are the very code the SITL uses as its autopilot
-  (``sitl_plant.px4_control``).
+  (``flight_common.px4_loops``).
 - ``GeometricController``: Lee, Leok and McClamroch (2010), tracking on SO(3):
   M = −k_R e_R − k_Ω e_Ω + Ω×JΩ − J(Ω̂RᵀR_dΩ_d − RᵀR_dΩ̇_d), with the attitude prescribed by
   the reference (the article's scenario commands attitude, not position), so the collective
@@ -17,13 +17,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mavlink_bridge import frames
-from mavlink_bridge.types import VehicleState
-from sitl_plant.px4_control import Px4Gains, RateController, attitude_rate_setpoint
+from flight_common import frames
+from flight_common.params import param
+from flight_common.px4_loops import Px4Gains, RateController, attitude_rate_setpoint
+from flight_common.types import VehicleState
 
 from .channel import ChannelStatus
 from .controller import Command, ControllerStatus, Reference
-from .params import VehicleModel, param
+from .params import VehicleModel
+from .stepclock import StepClock
 
 
 @dataclass(frozen=True)
@@ -63,23 +65,6 @@ def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else (hi if v > hi else v)
 
 
-class _Clock:
-    """dt from the state stamps, guarded as in QuadrotorController."""
-
-    def __init__(self, nominal: float, dt_max: float):
-        self.nominal, self.dt_max = nominal, dt_max
-        self.t0 = self.prev = None
-
-    def tick(self, t: float) -> tuple[float, float]:
-        if self.t0 is None:
-            self.t0, self.prev = t, t
-            return 0.0, self.nominal
-        dt = t - self.prev
-        self.prev = t
-        dt = 0.0 if not dt > 0.0 else min(dt, self.dt_max)
-        return t - self.t0, dt
-
-
 class PidController:
     def __init__(self, p: PidParams, model: VehicleModel, output: str = "torque"):
         if output not in ("torque", "rates"):
@@ -93,10 +78,10 @@ class PidController:
         self.rate = RateController(self.gains)
         self.z_int = 0.0
         self.prev_vz_err: float | None = None
-        self.clock = _Clock(self.p.nominal_dt_s, self.p.dt_max_s)
+        self.clock = StepClock(self.p.nominal_dt_s, self.p.dt_max_s)
 
     def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
-        p, m = self.p, self.model
+        p, model = self.p, self.model
         t, dt = self.clock.tick(state.time_s)
         roll, pitch, yaw = frames.quat_to_euler(state.q_ned_frd)
         alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
@@ -109,8 +94,8 @@ class PidController:
         self.prev_vz_err = ev
         acc = g.z_vel_p * ev + self.z_int + p.z_vel_d * dev
         cc = max(math.cos(roll) * math.cos(pitch), self._cos_min)
-        thrust = m.mass_kg * (m.gravity_mps2 + acc) / cc
-        thrust_sat = _clip(thrust, m.thrust_min_n, m.thrust_max_n)
+        thrust = model.mass_kg * (model.gravity_mps2 + acc) / cc
+        thrust_sat = _clip(thrust, model.thrust_min_n, model.thrust_max_n)
         if thrust_sat == thrust and dt > 0.0:                   # no wind-up while saturated
             self.z_int = _clip(self.z_int + g.z_vel_i * ev * dt, -p.z_int_lim_mps2, p.z_int_lim_mps2)
         # attitude: quaternion P (+ reference body-rate feed-forward) → rate PID
@@ -122,14 +107,14 @@ class PidController:
             rates_sp = tuple(_clip(a + b, -l, l) for a, b, l in zip(rates_sp, ff, lim))
         if self.output == "torque":
             u = self.rate.update(rates_sp, state.omega_frd_radps, dt)
-            torque = frames.denormalize_torque(u, m.torque_max_nm)
+            torque = frames.denormalize_torque(u, model.torque_max_nm)
         else:
             torque = (0.0, 0.0, 0.0)
         e = (e_z, roll - ref.euler_rad[0], pitch - ref.euler_rad[1], frames.wrap_pi(yaw - ref.euler_rad[2]))
         re = (alt_rate - ref.altitude_rate_mps, *(w - r for w, r in zip(state.omega_frd_radps, rates_sp)))
         # the rate PID clips its output at ±1 (normalised): that is the torque channels' saturation
         sat = (thrust_sat != thrust,
-               *(abs(x) >= (1.0 - 1e-12) * lim for x, lim in zip(torque, m.torque_max_nm)))
+               *(abs(x) >= (1.0 - 1e-12) * lim for x, lim in zip(torque, model.torque_max_nm)))
         return (Command(state.time_s, thrust_sat, torque, rates_sp),
                 _status(t, e, re, (thrust_sat, *torque), sat))
 
@@ -160,10 +145,10 @@ class GeometricController:
         self.reset()
 
     def reset(self) -> None:
-        self.clock = _Clock(0.004, 0.05)
+        self.clock = StepClock(0.004, 0.05)
 
     def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
-        p, m = self.p, self.model
+        p, model = self.p, self.model
         t, _ = self.clock.tick(state.time_s)
         R = frames.quat_to_rotmat(state.q_ned_frd)
         Rd = frames.euler_to_rotmat(*ref.euler_rad)
@@ -175,19 +160,19 @@ class GeometricController:
         Wd_b = _mat_vec(RtRd, Wd)                    # Rᵀ R_d Ω_d
         dWd_b = _mat_vec(RtRd, dWd)
         e_W = tuple(a - b for a, b in zip(W, Wd_b))
-        J = m.inertia_kgm2
+        J = model.inertia_kgm2
         JW = tuple(j * w for j, w in zip(J, W))
         gyro = _cross(W, JW)
         ff = tuple(j * x for j, x in zip(J, tuple(a - b for a, b in zip(_cross(W, Wd_b), dWd_b))))
         M = tuple(-kr * er - kw * ew + g - f
                   for kr, er, kw, ew, g, f in zip(p.k_R, e_R, p.k_Omega, e_W, gyro, ff))
-        tq = m.torque_max_nm
+        tq = model.torque_max_nm
         M_sat = tuple(_clip(x, -lim, lim) for x, lim in zip(M, tq))
         alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
         e_z, e_vz = alt - ref.altitude_m, alt_rate - ref.altitude_rate_mps
         cc = max(R[2][2], self._cos_min)
-        f = (m.mass_kg * (m.gravity_mps2 + ref.altitude_acc_mps2) - p.k_x * e_z - p.k_v * e_vz) / cc
-        f_sat = _clip(f, m.thrust_min_n, m.thrust_max_n)
+        f = (model.mass_kg * (model.gravity_mps2 + ref.altitude_acc_mps2) - p.k_x * e_z - p.k_v * e_vz) / cc
+        f_sat = _clip(f, model.thrust_min_n, model.thrust_max_n)
         roll, pitch, yaw = frames.quat_to_euler(state.q_ned_frd)
         e = (e_z, roll - ref.euler_rad[0], pitch - ref.euler_rad[1], frames.wrap_pi(yaw - ref.euler_rad[2]))
         sat = (f_sat != f, *(a != b for a, b in zip(M, M_sat)))

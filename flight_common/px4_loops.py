@@ -1,18 +1,19 @@
-"""PX4-style inner loops of the SITL: rate PID, quaternion attitude P, and a small position
-controller for the autopilot's own modes (hold, land, take-off).
+"""PX4-style loops: rate PID, quaternion attitude P, and a small position controller for the
+autopilot's own modes (hold, land, take-off). The SITL's autopilot and the ``pid`` baseline
+both run this code.
 
 Gains are PX4's defaults (MC_*), which act on normalised torque; the torque is then scaled
 by this vehicle's per-axis maximum (``VehicleParams.torque_max_nm``), as PX4's control
-allocation does. Pure math: the server owns the clock and calls ``update`` with dt.
+allocation does. Pure math: the caller owns the clock and passes dt.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from mavlink_bridge import frames
-
-from .params import VehicleParams, param
+from . import frames
+from .params import param
+from .vehicle import VehicleParams
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sitl_plant.params import param  # noqa: F401  (re-exported: the project's one helper)
+from flight_common.params import param
+from flight_common.vehicle import VehicleParams
 
 GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
 INF = math.inf
@@ -97,3 +98,9 @@ class VehicleModel:
     thrust_max_n: float
     torque_max_nm: tuple[float, float, float]
     thrust_min_n: float = 0.0
+
+
+def vehicle_model(v: VehicleParams) -> VehicleModel:
+    """What the controller knows of a vehicle: mass, inertia, g and actuator limits."""
+    return VehicleModel(v.mass_kg, tuple(v.inertia_kgm2), v.gravity_mps2, v.thrust_max_n,
+                        v.torque_max_nm, v.thrust_min_n)

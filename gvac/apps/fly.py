@@ -14,7 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .cli import load_setup
+from .config import load_setup
 from .metrics import write_json
 
 
@@ -51,11 +51,11 @@ def fly(args) -> int:
     common = ["--scenario", str(args.scenario), "--vehicle", str(args.vehicle)]
     if args.physics_rate:
         common += ["--physics-rate", str(args.physics_rate)]
-    sitl_cmd = [sys.executable, "-m", "gvac.cli", "sitl", mode, *common,
+    sitl_cmd = [sys.executable, "-m", "gvac", "sitl", mode, *common,
                 "--offboard", f"127.0.0.1:{port}", "--offboard-local-port", "0",
                 "--gcs", "127.0.0.1:14550", "--gcs-local-port", "0",
                 "--stats-out", str(out / "sitl_stats.json"), *spin]
-    off_cmd = [sys.executable, "-m", "gvac.cli", "offboard", *common, "--controller", str(args.controller),
+    off_cmd = [sys.executable, "-m", "gvac", "offboard", *common, "--controller", str(args.controller),
                "--output", args.output, "--connect", f"udpin:127.0.0.1:{port}", "--out", str(out), *spin]
     if args.control_rate:
         off_cmd += ["--control-rate", str(args.control_rate)]

@@ -14,14 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl_plant.params import VehicleParams
+from flight_common.px4_loops import Px4Gains, RateLoop
+from flight_common.vehicle import VehicleParams
 from sitl_plant.plant import Plant
-from sitl_plant.px4_control import Px4Gains, RateLoop
 
-from .config import ScenarioParams
-from .controllers import AnyControllerParams, make_controller
+from ..law.params import vehicle_model
+from ..law.registry import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
-from .scenario import reference_at, vehicle_model
+from .scenario import ScenarioParams, reference_at
 
 
 @dataclass

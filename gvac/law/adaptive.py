@@ -1,0 +1,40 @@
+"""Building blocks of the law's compensation and adaptation (SPEC §2): smooth sign, δ(t),
+the fuzzy basis."""
+from __future__ import annotations
+
+import math
+
+from .params import DeltaParams, FuzzyParams
+
+
+def smooth_sign(a: float, delta: float) -> float:
+    """s_δ(a) = a / √(a² + δ²); |s_δ| ≤ 1, and s_δ(0) = 0 (also for δ = 0)."""
+    d = math.sqrt(a * a + delta * delta)
+    return a / d if d > 0.0 else 0.0
+
+
+def delta_schedule(p: DeltaParams, t: float) -> float:
+    """δ(t) = max(δ0·e^(−βt), δ_min)."""
+    return max(p.delta0 * math.exp(-p.beta * t), p.delta_min)
+
+
+class FuzzyBasis:
+    """‖S(X)‖² of a normalised Gaussian basis with product inference (SPEC §2).
+
+    Rule l has membership exp(−(X_j − c_l)²/w²) on every input X_j; its strength is the
+    product over inputs; S_l = strength_l / Σ strength. Computed with the exponents shifted
+    by their minimum, so it never divides by an underflowed zero.
+    """
+
+    __slots__ = ("centers", "inv_w2")
+
+    def __init__(self, p: FuzzyParams):
+        self.centers = tuple(p.centers)
+        self.inv_w2 = 1.0 / (p.width * p.width)
+
+    def norm2(self, x1: float, x2: float) -> float:
+        e = [((x1 - c) ** 2 + (x2 - c) ** 2) * self.inv_w2 for c in self.centers]
+        m = min(e)
+        s = [math.exp(m - ei) for ei in e]
+        tot = sum(s)
+        return sum(si * si for si in s) / (tot * tot)

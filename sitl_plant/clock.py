@@ -1,0 +1,159 @@
+"""The SITL's clock: lockstep or real time, and the bookkeeping of samples and their answers.
+
+- real time: physics follows the wall clock; the latest setpoint is held. More than 50
+  physics steps behind (50 ms at 1 kHz), the loop does not try to catch up (counted as an
+  overrun).
+- lockstep: time stands still after each ATTITUDE_QUATERNION sample on the offboard link
+  until the setpoint stamped with that sample's time arrives (so a run is deterministic and
+  as fast as both processes allow). Until the first setpoint ever arrives the sample is
+  re-sent every 50 ms (wall); if a partner that was there stops answering for
+  ``lockstep_wait_s``, the plant falls back to real-time pacing until setpoints resume, so
+  that the offboard-loss failsafe can act.
+
+The wall clock is read here and nowhere else in the SITL's flight logic.
+"""
+from __future__ import annotations
+
+import time
+
+from mavlink_bridge.link import mavlink2 as mavlink
+
+BEACON_IDS = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
+MAX_BEHIND_STEPS = 50      # real time: further behind than this, do not catch up
+LATE_STAMPS_KEPT = 100     # the first late samples' stamps, for diagnosis
+
+
+class SampleBook:
+    """Which lockstep samples were answered, how fast, and which were late or missing.
+
+    A sample is keyed by its stamp [ms]; latency is the wall time from sending the sample to
+    receiving its setpoint. Counted only while ``counting`` (armed in OFFBOARD)."""
+
+    def __init__(self):
+        self.sample_wall: dict[int, float] = {}       # sample stamp [ms] → wall time sent
+        self.answered: set[int] = set()
+        self.last_sample_ms: int | None = None
+        self.latencies_ms: list[float] = []
+        self.cycles = 0
+        self.late_or_missing = 0
+        self.late_stamps_ms: list[int] = []
+
+    def sent(self, ms: int, counting: bool) -> None:
+        prev = self.last_sample_ms
+        if prev is not None and prev not in self.answered and counting:
+            self.late_or_missing += 1
+            if len(self.late_stamps_ms) < LATE_STAMPS_KEPT:
+                self.late_stamps_ms.append(prev)
+        self.answered.discard(prev)
+        self.last_sample_ms = ms
+        self.sample_wall[ms] = time.perf_counter()
+        if len(self.sample_wall) > 512:
+            for k in sorted(self.sample_wall)[:256]:
+                del self.sample_wall[k]
+
+    def answer(self, stamp_ms: int, counting: bool) -> None:
+        if stamp_ms in self.sample_wall and stamp_ms not in self.answered:
+            self.answered.add(stamp_ms)
+            if counting:
+                self.cycles += 1
+                self.latencies_ms.append(1e3 * (time.perf_counter() - self.sample_wall[stamp_ms]))
+
+    def stats(self) -> dict:
+        lat = sorted(self.latencies_ms)
+
+        def pct(q):
+            return lat[min(len(lat) - 1, int(q * len(lat)))] if lat else None
+        return {"cycles": self.cycles, "late_or_missing_setpoints": self.late_or_missing,
+                "late_stamps_s": [ms / 1000.0 for ms in self.late_stamps_ms],
+                "latency_ms_p50": pct(0.5), "latency_ms_p99": pct(0.99),
+                "latency_ms_max": lat[-1] if lat else None}
+
+
+class Pacer:
+    """Runs the server's loop in lockstep or real time (``server`` provides plant, links,
+    samples, count, physics_step, send_streams, poll, read_one, flush, beacon,
+    heartbeat_if_silent and statustext)."""
+
+    def __init__(self, server, lockstep: bool, wait_s: float, spin_s: float, phys_hz: float):
+        self.srv = server
+        self.lockstep, self.wait_s, self.spin_s, self.phys_hz = lockstep, wait_s, spin_s, phys_hz
+        self.partner_seen = False
+        self.waiting_ms: int | None = None
+        self.wait_started = 0.0
+        self.degraded = False
+
+    def setpoint(self, stamp_ms: int) -> None:
+        """A setpoint stamped ``stamp_ms`` arrived: the wait for it (or an older sample) ends."""
+        self.partner_seen = True
+        if self.waiting_ms is not None and stamp_ms >= self.waiting_ms:
+            self.waiting_ms = None
+            self.degraded = False
+
+    def run(self, should_stop) -> None:
+        wall0 = time.perf_counter()
+        step0 = 0
+        plant = self.srv.plant
+        while not should_stop():
+            if self.lockstep and not self.degraded:
+                self.lockstep_iteration()
+                wall0, step0 = time.perf_counter(), plant.steps
+            else:
+                wall0, step0 = self.realtime_iteration(wall0, step0)
+
+    def spin(self, seconds: float) -> None:
+        """Busy-wait on the offboard link for the lockstep setpoint, up to ``seconds``: on a
+        core of its own this answers faster than a sleep in select() and the wake-up after it."""
+        if seconds <= 0.0:
+            return
+        srv = self.srv
+        srv.flush()
+        link = srv.links[0]
+        deadline = time.perf_counter() + seconds
+        while self.waiting_ms is not None and time.perf_counter() < deadline:
+            srv.read_one(link)
+
+    def lockstep_iteration(self) -> None:
+        srv = self.srv
+        if self.waiting_ms is None:
+            if srv.send_streams():
+                self.waiting_ms = srv.samples.last_sample_ms
+                self.wait_started = time.monotonic()
+                return
+            srv.physics_step()
+            if srv.plant.steps % 10 == 0:      # commands also get in between samples
+                srv.poll(0.0)
+            return
+        self.spin(self.spin_s)
+        if self.waiting_ms is not None:
+            srv.poll(0.05)
+        if self.waiting_ms is None:
+            srv.physics_step()
+            return
+        waited = time.monotonic() - self.wait_started
+        if self.partner_seen and waited >= self.wait_s:
+            srv.count.lockstep_missed += 1
+            self.degraded = True
+            self.waiting_ms = None
+            srv.statustext(mavlink.MAV_SEVERITY_WARNING, "Lockstep partner silent: running in real time")
+            srv.physics_step()
+            return
+        # beacon: the same sample again, so a partner that starts now (or lost it) can answer
+        srv.beacon(BEACON_IDS)
+        srv.heartbeat_if_silent()
+
+    def realtime_iteration(self, wall0: float, step0: int) -> tuple[float, int]:
+        srv = self.srv
+        target = step0 + int((time.perf_counter() - wall0) * self.phys_hz)
+        behind = target - srv.plant.steps
+        if behind > MAX_BEHIND_STEPS:
+            srv.count.realtime_overruns += 1
+            wall0 = time.perf_counter()
+            step0 = srv.plant.steps
+            behind = 1
+        for _ in range(max(0, behind)):
+            srv.physics_step()
+            srv.send_streams()
+            srv.poll(0.0)
+        next_wall = wall0 + (srv.plant.steps + 1 - step0) / self.phys_hz
+        srv.poll(next_wall - time.perf_counter())
+        return wall0, step0

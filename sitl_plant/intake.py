@@ -1,0 +1,105 @@
+"""The SITL's intake: every datagram parsed on its own, every message validated and counted.
+
+A datagram that does not parse, carries an unknown message, targets another vehicle, is
+unsigned on a signed link, or holds NaN/Inf or out-of-range fields is counted by kind and
+dropped; only what passes reaches the server as a command or a setpoint.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mavlink_bridge.messages import InvalidMessage, Limits, decode_attitude_target, decode_torque_setpoint
+
+from .endpoint import UdpEndpoint
+
+# taken without a target check and without effect (ground-station chatter)
+IGNORED = frozenset({"HEARTBEAT", "SYSTEM_TIME", "TIMESYNC", "PARAM_REQUEST_LIST", "PING"})
+COMMANDS = frozenset({"COMMAND_LONG", "COMMAND_INT"})
+
+
+@dataclass
+class Counters:
+    rx_datagrams: int = 0
+    rx_messages: int = 0
+    malformed: int = 0                   # did not parse (bad CRC, truncated, garbage)
+    bad_signature: int = 0               # unsigned or wrongly signed on a signed link
+    unknown_message: int = 0             # parsed, but not a message this vehicle takes
+    wrong_target: int = 0
+    invalid_field: int = 0               # NaN/Inf or out of range
+    commands: int = 0
+    setpoints_applied: int = 0
+    setpoints_not_offboard: int = 0      # accepted for the stream check, not applied
+    lockstep_missed: int = 0
+    realtime_overruns: int = 0
+
+    @property
+    def rejected(self) -> int:
+        return self.malformed + self.bad_signature + self.unknown_message + self.wrong_target + self.invalid_field
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in Counters.__dataclass_fields__}
+
+
+class Intake:
+    def __init__(self, counters: Counters, system_id: int, component_id: int, limits: Limits):
+        self.count = counters
+        self.system_id, self.component_id = system_id, component_id
+        self.limits = limits
+
+    def parse(self, link: UdpEndpoint, data: bytes) -> list:
+        """The messages of one datagram that parsed and passed the signature check."""
+        c = self.count
+        c.rx_datagrams += 1
+        try:
+            msgs = link.mav.parse_buffer(data) or []
+        except Exception:      # pymavlink raises a variety of errors on hostile bytes
+            msgs = []
+            c.malformed += 1
+        if link.mav.buf_len():
+            c.malformed += 1
+        link.reset_parser()
+        good = []
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                reason = getattr(msg, "reason", "").lower()
+                if "signature" in reason or "unsigned" in reason:
+                    c.bad_signature += 1
+                elif "unknown" in reason:
+                    c.unknown_message += 1
+                else:
+                    c.malformed += 1
+                continue
+            c.rx_messages += 1
+            good.append(msg)
+        return good
+
+    def targets_us(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.system_id) and tc in (0, self.component_id)
+
+    def classify(self, msg) -> tuple[str, object]:
+        """("ignored", None), ("command", msg), ("setpoint", (setpoint, stamp [ms])) or
+        ("rejected", reason or None) (counted)."""
+        kind = msg.get_type()
+        if kind in IGNORED:
+            return "ignored", None
+        if not self.targets_us(msg):
+            self.count.wrong_target += 1
+            return "rejected", None
+        if kind in COMMANDS:
+            self.count.commands += 1
+            return "command", msg
+        if kind == "SET_ACTUATOR_CONTROL_TARGET":
+            decode, stamp_ms = decode_torque_setpoint, msg.time_usec // 1000
+        elif kind == "SET_ATTITUDE_TARGET":
+            decode, stamp_ms = decode_attitude_target, msg.time_boot_ms
+        else:
+            self.count.unknown_message += 1
+            return "rejected", None
+        try:
+            sp = decode(msg, self.limits)
+        except InvalidMessage as e:
+            self.count.invalid_field += 1
+            return "rejected", str(e)
+        return "setpoint", (sp, stamp_ms)

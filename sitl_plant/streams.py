@@ -1,0 +1,180 @@
+"""The SITL's telemetry: which messages stream at which rate on each link, and how each is
+encoded from the plant, the commander and the onboard loops (PX4's streams, SPEC §6)."""
+from __future__ import annotations
+
+import math
+
+from flight_common import frames
+from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.messages import Limits, encode_state, px4_custom_mode
+
+from .commander import Commander
+from .dynamics import derivative, rotor_wrench
+from .plant import Plant
+
+PX4_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255      # v1.14.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+
+# PX4's onboard-link defaults [Hz] (SPEC §6) and a lighter ground-station set
+OFFBOARD_STREAMS = {
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 100.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0, mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 5.0, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0, mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+}
+GCS_STREAMS = {
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 20.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0, mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5, mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 5.0,
+}
+STREAMABLE = set(OFFBOARD_STREAMS)
+STATE_MSGS = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0, mavlink.MAVLINK_MSG_ID_ATTITUDE: 1,
+              mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 2}     # index in encode_state's list
+REQUESTABLE = STREAMABLE | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HEARTBEAT,
+                            mavlink.MAVLINK_MSG_ID_STATUSTEXT}
+SAMPLE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION   # the lockstep sample
+NEVER = 1 << 62
+
+
+def _sample_last(item) -> bool:
+    return item[0] == SAMPLE_ID
+
+
+class StreamSchedule:
+    """Message id → interval in physics steps and the step it is next due at."""
+
+    def __init__(self, streams: dict, phys_hz: float):
+        self.phys_hz = phys_hz
+        self.intervals: dict[int, int] = {}
+        self.next_due: dict[int, int] = {}
+        self.earliest = NEVER                  # the smallest next_due: nothing before it
+        self.defaults = dict(streams)
+        for mid, hz in streams.items():
+            self.set_rate(mid, hz, 0)
+
+    def set_rate(self, msg_id: int, hz: float, now_step: int) -> None:
+        if hz <= 0.0:
+            self.intervals.pop(msg_id, None)
+            self.next_due.pop(msg_id, None)
+            self.earliest = min(self.next_due.values(), default=NEVER)
+            return
+        self.intervals[msg_id] = max(1, int(round(self.phys_hz / hz)))
+        self.next_due[msg_id] = now_step
+        self.earliest = min(self.next_due.values())
+
+    def take_due(self, step: int) -> list[int]:
+        """The ids due at ``step``, the lockstep sample (ATTITUDE_QUATERNION) last, after the
+        position of the same instant, so a client that triggers on it has both; each is
+        rescheduled."""
+        if step < self.earliest:
+            return []
+        due_now = []
+        for mid, due in sorted(self.next_due.items(), key=_sample_last):
+            if due > step:
+                continue
+            due_now.append(mid)
+            self.next_due[mid] = max(due + self.intervals[mid], step + 1)
+        self.earliest = min(self.next_due.values(), default=NEVER)
+        return due_now
+
+
+class Telemetry:
+    """Encodes each telemetry message from the vehicle as it is now."""
+
+    def __init__(self, plant: Plant, commander: Commander, onboard, home: tuple[float, float, float]):
+        self.plant, self.commander, self.onboard, self.home = plant, commander, onboard, home
+        v = plant.vehicle
+        self.limits = Limits(v.thrust_max_n, v.torque_max_nm)
+        self._meas = None
+        self._state_key = None
+        self._state_msgs: list = []
+
+    def measurement(self):
+        """The sensors' sample of this instant (one noise draw per instant)."""
+        if self._meas is None or self._meas.time_s != self.plant.t:
+            self._meas = self.plant.measure()
+        return self._meas
+
+    def state_msgs(self, mav) -> list:
+        """ATTITUDE_QUATERNION, ATTITUDE, LOCAL_POSITION_NED of the current measurement,
+        encoded once per step and codec."""
+        key = (self.plant.steps, id(mav))
+        if self._state_key != key:
+            self._state_msgs = encode_state(mav, self.measurement())
+            self._state_key = key
+        return self._state_msgs
+
+    def heartbeat(self, mav):
+        c = self.commander
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if c.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if c.failsafe:
+            status = mavlink.MAV_STATE_CRITICAL
+        else:
+            status = mavlink.MAV_STATE_ACTIVE if c.armed else mavlink.MAV_STATE_STANDBY
+        return mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base,
+                                    px4_custom_mode(*c.mode), status)
+
+    def global_position(self, p_ned) -> tuple[int, int, int]:
+        """NED [m] from home → lat, lon [1e-7 deg] and altitude AMSL [mm] (flat earth)."""
+        lat0, lon0, alt0 = self.home
+        r_earth = 6378137.0
+        lat = lat0 + math.degrees(p_ned[0] / r_earth)
+        lon = lon0 + math.degrees(p_ned[1] / (r_earth * math.cos(math.radians(lat0))))
+        return int(round(lat * 1e7)), int(round(lon * 1e7)), int(round((alt0 - p_ned[2]) * 1000))
+
+    def messages(self, mav, mid: int) -> list:
+        """The message(s) of id ``mid`` as of now, encoded with ``mav``; [] if not one we send."""
+        p = self.plant
+        t_ms = int(round(p.t * 1000.0))
+        if mid in STATE_MSGS:
+            return [self.state_msgs(mav)[STATE_MSGS[mid]]]
+        if mid == mavlink.MAVLINK_MSG_ID_HIGHRES_IMU:
+            s = self.measurement()
+            w = rotor_wrench(p.c, p.motors)
+            f_ext, tau_ext = p.last_wrench_ext
+            d = derivative(p.x, w, f_ext, tau_ext, p.c)
+            R = frames.quat_to_rotmat(s.q_ned_frd)
+            a = (d[3], d[4], d[5] - p.c.g)           # specific force in NED
+            acc = tuple(R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3))
+            return [mav.highres_imu_encode(int(p.t * 1e6), *acc, *s.omega_frd_radps, 0.21, 0.0, 0.42,
+                                           1013.25 - 0.12 * (-s.p_ned_m[2]), 0.0, -s.p_ned_m[2],
+                                           25.0, 0x1FFF, 0)]
+        if mid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            return [mav.sys_status_encode(0, 0, 0, 100, 16200, 1000, 100, 0, 0, 0, 0, 0, 0)]
+        if mid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            landed = mavlink.MAV_LANDED_STATE_ON_GROUND if p.landed else mavlink.MAV_LANDED_STATE_IN_AIR
+            return [mav.extended_sys_state_encode(0, landed)]
+        if mid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            s = self.measurement()
+            lat, lon, alt = self.global_position(s.p_ned_m)
+            yaw = frames.quat_to_euler(s.q_ned_frd)[2]
+            return [mav.global_position_int_encode(t_ms, lat, lon, alt, int(-s.p_ned_m[2] * 1000),
+                                                   *(int(round(v * 100)) for v in s.v_ned_mps),
+                                                   int(round(math.degrees(yaw) % 360 * 100)))]
+        if mid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            lat, lon, alt = self.global_position((0.0, 0.0, 0.0))
+            return [mav.home_position_encode(lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                             0.0, 0.0, 0.0, int(p.t * 1e6))]
+        if mid == mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET:
+            ob = self.onboard
+            q = ob.applied_q if ob.applied_q is not None else self.measurement().q_ned_frd
+            return [mav.attitude_target_encode(t_ms, 0, list(q), *ob.applied_rates,
+                                               frames.normalize_thrust(ob.applied_thrust,
+                                                                       self.limits.thrust_max_n))]
+        if mid == mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
+            pwm = [int(1000 + 1000 * t / p.vehicle.motor_thrust_max_n) if self.commander.armed else 900
+                   for t in p.motors]
+            return [mav.servo_output_raw_encode(int(p.t * 1e6) & 0xFFFFFFFF, 0, *pwm, *([0] * 4),
+                                                *([0] * 8))]
+        if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
+            return [mav.autopilot_version_encode(caps, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
+                                                 [0] * 8, 0, 0, 0x4756414300000001, [0] * 18)]
+        if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return [self.heartbeat(mav)]
+        return []

@@ -1,0 +1,159 @@
+"""The layout holds: who may import whom, no cycles, no module too long (read from the source
+with ast, so a lazy import inside a function counts as much as one at the top)."""
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("flight_common", "gvac", "sitl_plant", "mavlink_bridge")
+MAX_LINES = 400
+STDLIB = set(sys.stdlib_module_names) | {"__future__"}
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports_of(source: str, module: str, is_package: bool = False) -> set[str]:
+    """Absolute names of every module ``source`` imports (relative imports resolved)."""
+    out = set()
+    base = module.split(".") if is_package else module.split(".")[:-1]
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                pkg = base[: len(base) - node.level + 1]
+                target = ".".join(pkg + ([node.module] if node.module else []))
+            else:
+                target = node.module
+            out.add(target)
+            # ``from pkg import mod`` imports pkg.mod when it is a module of ours
+            for a in node.names:
+                out.add(f"{target}.{a.name}")
+    return out
+
+
+def project_modules() -> dict[str, set[str]]:
+    mods = {}
+    for pkg in PACKAGES:
+        for path in (ROOT / pkg).rglob("*.py"):
+            name = module_name(path)
+            mods[name] = imports_of(path.read_text(), name, path.name == "__init__.py")
+    # keep only the names that are modules (or packages) of ours, and third-party tops
+    ours = set(mods)
+    return {m: {i for i in imps if i in ours or i.split(".")[0] not in PACKAGES} for m, imps in mods.items()}
+
+
+def layer(module: str) -> str:
+    if module.startswith("gvac.law"):
+        return "law"
+    if module.startswith("gvac"):
+        return "apps"
+    return module.split(".")[0]
+
+
+def violations(graph: dict[str, set[str]]) -> list[str]:
+    """Forbidden edges: flight_common → anything but the standard library; the law → anything
+    but flight_common, itself, the standard library and numpy; sitl_plant → gvac;
+    mavlink_bridge → gvac or sitl_plant."""
+    bad = []
+    for mod, imps in graph.items():
+        src = layer(mod)
+        for imp in imps:
+            top = imp.split(".")[0]
+            dst = layer(imp) if top in PACKAGES else top
+            if src == "flight_common" and top not in STDLIB and dst != "flight_common":
+                bad.append(f"{mod} → {imp}")
+            elif src == "law" and dst not in ("law", "flight_common", "numpy") and top not in STDLIB:
+                bad.append(f"{mod} → {imp}")
+            elif src == "sitl_plant" and top == "gvac":
+                bad.append(f"{mod} → {imp}")
+            elif src == "mavlink_bridge" and top in ("gvac", "sitl_plant"):
+                bad.append(f"{mod} → {imp}")
+    return bad
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Import cycles among the project's modules (a package's __init__ importing its own
+    modules is not one: none of ours does)."""
+    ours = {m: {i for i in imps if i in graph and i != m} for m, imps in graph.items()}
+    found, state = [], {}
+
+    def visit(m, stack):
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(ours[m]):
+            if state.get(n) == 1:
+                found.append(stack[stack.index(n):] + [n])
+            elif n not in state:
+                visit(n, stack)
+        stack.pop()
+        state[m] = 2
+    for m in sorted(ours):
+        if m not in state:
+            visit(m, [])
+    return found
+
+
+def test_no_forbidden_import_edge():
+    graph = project_modules()
+    assert {"gvac.law.controller", "gvac.apps.offboard", "sitl_plant.server", "flight_common.frames"} <= set(graph)
+    assert violations(graph) == []
+
+
+def test_no_import_cycle():
+    assert cycles(project_modules()) == []
+
+
+def test_the_checker_finds_forbidden_edges_and_cycles():
+    """The two checks above can fail: each rule on a made-up graph."""
+    graph = {
+        "gvac.law.channel": {"sitl_plant.plant", "mavlink_bridge.link", "gvac.apps.config", "math", "numpy",
+                             "flight_common.frames"},
+        "gvac.law.gains": {"scipy.linalg"},
+        "flight_common.frames": {"numpy", "math"},
+        "sitl_plant.plant": {"gvac.law.params"},
+        "mavlink_bridge.messages": {"sitl_plant.plant", "gvac"},
+        "gvac.apps.a": {"gvac.apps.b"},
+        "gvac.apps.b": {"gvac.apps.a"},
+    }
+    assert sorted(violations(graph)) == sorted([
+        "gvac.law.channel → sitl_plant.plant", "gvac.law.channel → mavlink_bridge.link",
+        "gvac.law.channel → gvac.apps.config", "gvac.law.gains → scipy.linalg",
+        "flight_common.frames → numpy", "sitl_plant.plant → gvac.law.params",
+        "mavlink_bridge.messages → sitl_plant.plant", "mavlink_bridge.messages → gvac"])
+    assert cycles(graph) == [["gvac.apps.a", "gvac.apps.b", "gvac.apps.a"]]
+
+
+def test_relative_imports_are_resolved():
+    src = "from . import frames\nfrom ..law.params import X\nfrom .x import y\n"
+    assert imports_of(src, "gvac.apps.sim") >= {"gvac.apps.frames", "gvac.law.params", "gvac.apps.x"}
+    assert "flight_common.frames" in imports_of("from . import frames\n", "flight_common", is_package=True)
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_no_module_is_too_long(pkg):
+    for path in (ROOT / pkg).rglob("*.py"):
+        n = len(path.read_text().splitlines())
+        assert n <= MAX_LINES, f"{path.relative_to(ROOT)}: {n} lines"
+
+
+def test_the_offboard_process_imports_without_the_simulator():
+    code = ("import sys; sys.modules['sitl_plant'] = None; import gvac.apps.offboard, gvac.apps.cli; "
+            "print(sorted(m for m, v in sys.modules.items() if m.startswith('sitl_plant') and v is not None))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_blocking_the_simulator_is_noticed():
+    """The check above is real: what does need the simulator fails to import without it."""
+    code = "import sys; sys.modules['sitl_plant'] = None; import gvac.apps.sim"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "sitl_plant" in r.stderr
