@@ -95,3 +95,35 @@ def test_importing_the_controller_loads_no_pymavlink_or_socket():
             "print(sorted(m for m in ('pymavlink', 'socket') if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_a_users_config_dir_comes_first_and_may_extend_a_shipped_preset(tmp_path, monkeypatch):
+    (tmp_path / "controller").mkdir()
+    (tmp_path / "scenario").mkdir()
+    (tmp_path / "controller" / "mine.yaml").write_text("extends: tuned\ndelta: {delta_min: 0.05}\n")
+    (tmp_path / "scenario" / "paper.yaml").write_text("duration_s: 2.0\nsettle_after_s: 1.0\n")
+    monkeypatch.setenv(config.CONFIG_DIR_ENV, str(tmp_path))
+    mine = config.load("controller", "mine")
+    assert mine.delta.delta_min == 0.05 and mine.roll.omega_n == config.load("controller", "tuned").roll.omega_n
+    assert config.load("scenario", "paper").duration_s == 2.0          # the user's shadows the shipped one
+    assert config.load("scenario", "gust").duration_s == 30.0          # the shipped one still there
+    assert "mine" in config.preset_names("controller") and "tuned" in config.preset_names("controller")
+
+
+def test_config_dir_on_the_command_line_from_another_directory(tmp_path):
+    (tmp_path / "mine" / "scenario").mkdir(parents=True)
+    (tmp_path / "mine" / "scenario" / "short.yaml").write_text("duration_s: 1.0\nsettle_after_s: 0.5\n")
+    r = subprocess.run([sys.executable, "-m", "gvac", "sim", "--config-dir", "mine", "--scenario", "short",
+                        "--out", "o", "--no-progress"], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "o" / "metrics.json").read_text())["sim_time_s"] == 1.0
+    r = subprocess.run([sys.executable, "-m", "gvac", "sim", "--config-dir", "nowhere", "--out", "o2"],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and "GVAC_CONFIG_DIR" in r.stderr and "nowhere: no such folder" in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and not (tmp_path / "o2").exists()
+
+
+def test_bench_writes_nothing_outside_out_unless_docs_is_given():
+    from gvac.apps.cli import build_parser
+    assert build_parser().parse_args(["bench"]).docs is None
+    assert build_parser().parse_args(["bench", "--docs", "d.md"]).docs == "d.md"

@@ -11,7 +11,8 @@ gvac (``gvac/presets``, package data). Anything with a path separator or a ``.ya
 suffix is read as a path.
 
 Any file may start from a preset with ``extends: NAME`` and override keys of it (mappings are
-merged key by key). Controller files may hold a ``defaults`` channel mapping merged under each of
+merged key by key); NAME is looked up first next to the file, then as a preset name (so a
+shipped preset always extends a shipped one, and a file of yours may extend either). Controller files may hold a ``defaults`` channel mapping merged under each of
 ``altitude``, ``roll``, ``pitch``, ``yaw``; inside a channel, ``gain`` is merged under each
 of ``gain_v1``, ``gain_zeta1``, ``gain_v2``, ``gain_zeta2``.
 """
@@ -104,8 +105,11 @@ def _read_with_extends(kind: str, path: Path, seen: tuple) -> dict:
     base_name = data.pop("extends", None)
     if base_name is None:
         return data
-    base = resolve(kind, base_name)
-    if not isinstance(base_name, str) or not base.is_file():
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{path}: extends: expected a preset name, got {base_name!r}")
+    sibling = path.parent / f"{base_name}.yaml"
+    base = sibling if sibling.is_file() else resolve(kind, base_name)
+    if not base.is_file():
         raise ConfigError(f"{path}: extends: no such {kind} preset {base_name!r}")
     if base.resolve() in seen or base.resolve() == path.resolve():
         raise ConfigError(f"{path}: extends: {base_name!r} extends itself")

@@ -1,0 +1,129 @@
+"""The SITL's commander alone: no socket, no plant, time and position set by the test."""
+import math
+
+import pytest
+
+from flight_common.frames import euler_to_quat
+from flight_common.types import VehicleState
+from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.messages import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_LAND, SUB_AUTO_LOITER, SUB_AUTO_TAKEOFF
+from sitl_plant.commander import FORCE_ARM_MAGIC, Commander, CommanderSettings
+
+ACCEPTED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED
+CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+class World:
+    """Sim time and vehicle pose the commander is driven by, and what it said."""
+
+    def __init__(self):
+        self.t = 0.0
+        self.state = VehicleState(0.0, (1.0, 2.0, -0.7), (0.0, 0.0, 0.0), euler_to_quat(0.0, 0.0, 0.3),
+                                  (0.0, 0.0, 0.0))
+        self.texts: list[str] = []
+        self.announced = 0
+
+    def commander(self, **settings) -> Commander:
+        return Commander(CommanderSettings(**settings), now=lambda: self.t, where=lambda: self.state,
+                         text=lambda sev, s: self.texts.append(s), announce=self.announce)
+
+    def announce(self):
+        self.announced += 1
+
+    def run(self, c: Commander, until: float, landed: bool, setpoints: bool = False, dt: float = 0.001):
+        while self.t < until - 1e-12:
+            self.t = round(self.t + dt, 9)
+            if setpoints:
+                c.setpoint_received()
+            c.update(landed)
+
+
+def offboard_flying(w: World) -> Commander:
+    c = w.commander()
+    c.setpoint_received()
+    assert c.request_mode(CUSTOM, MAIN_OFFBOARD, 0) == ACCEPTED
+    assert c.arm(1.0, 0.0, landed=True) == ACCEPTED
+    w.run(c, 2.0, landed=False, setpoints=True)          # 2 s of flight with a live stream
+    return c
+
+
+def test_offboard_needs_a_live_stream_and_arming_needs_the_ground():
+    w = World()
+    c = w.commander()
+    assert c.request_mode(CUSTOM, MAIN_OFFBOARD, 0) == DENIED
+    assert w.texts[-1] == "Switching to Offboard denied: no setpoints"
+    c.setpoint_received()
+    assert c.request_mode(CUSTOM, MAIN_OFFBOARD, 0) == ACCEPTED and c.offboard
+    w.t = 0.6                                            # > stream_live_s (0.5 s) since the last
+    assert not c.stream_live()
+    assert c.arm(1.0, 0.0, landed=True) == DENIED and w.texts[-1] == "Arming denied: no offboard setpoints"
+    c.setpoint_received()
+    assert c.arm(1.0, 0.0, landed=False) == DENIED and w.texts[-1] == "Arming denied: not landed"
+    assert c.arm(1.0, FORCE_ARM_MAGIC, landed=False) == ACCEPTED and c.armed and c.arm_count == 1
+    assert c.arm(0.0, 0.0, landed=False) == DENIED and c.armed
+    assert c.arm(0.0, 0.0, landed=True) == ACCEPTED and not c.armed
+    with pytest.raises(ValueError):
+        c.arm(0.5, 0.0, landed=True)
+    with pytest.raises(ValueError):
+        c.request_mode(CUSTOM, math.nan, 0)
+    assert c.request_mode(0, MAIN_OFFBOARD, 0) == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_offboard_loss_holds_then_lands_at_the_configured_times():
+    w = World()
+    c = offboard_flying(w)
+    assert c.mode == (MAIN_OFFBOARD, 0) and c.airborne_since_arm
+    last_sp = w.t
+    # no more setpoints: loss after loss_timeout_s (1 s), landing failsafe_hold_s (2 s) later
+    w.run(c, last_sp + 1.0, landed=False)
+    assert c.mode == (MAIN_OFFBOARD, 0) and not c.failsafe
+    w.run(c, last_sp + 1.0 + 0.002, landed=False)
+    assert c.failsafe and c.mode == (MAIN_AUTO, SUB_AUTO_LOITER)
+    loss_t = c.failsafe_since
+    assert loss_t == pytest.approx(last_sp + 1.001, abs=1e-9)
+    assert c.hold_sp == w.state.p_ned_m and c.hold_yaw == pytest.approx(0.3, abs=1e-12)
+    assert w.texts[-1] == "Failsafe: offboard signal lost, holding"
+    w.run(c, loss_t + 2.0 - 0.001, landed=False)
+    assert c.mode == (MAIN_AUTO, SUB_AUTO_LOITER)
+    w.run(c, loss_t + 2.0 + 0.001, landed=False)
+    assert c.mode == (MAIN_AUTO, SUB_AUTO_LAND) and w.texts[-1] == "Failsafe: landing"
+    # still armed: arming again is accepted and changes nothing
+    assert c.arm(1.0, 0.0, landed=True) == ACCEPTED      # already armed: accepted, no change
+
+
+def test_landing_is_detected_after_a_flight_and_disarms_two_seconds_later():
+    w = World()
+    c = offboard_flying(w)
+    c.land()
+    assert c.mode == (MAIN_AUTO, SUB_AUTO_LAND)
+    touch = w.t
+    w.run(c, touch + 0.001, landed=True, setpoints=True)
+    assert "Landing detected" in w.texts and c.armed
+    w.run(c, touch + 2.0, landed=True, setpoints=True)
+    assert c.armed
+    w.run(c, touch + 2.002, landed=True, setpoints=True)
+    assert not c.armed and w.texts[-1] == "Disarmed by landing"
+
+
+def test_no_landing_without_a_second_in_the_air():
+    """A hop shorter than 1 s is not a flight: no landing detection, no auto-disarm."""
+    w = World()
+    c = w.commander()
+    assert c.arm(1.0, 0.0, landed=True) == ACCEPTED
+    w.run(c, 0.9, landed=False)
+    w.run(c, 5.0, landed=True)
+    assert c.armed and "Landing detected" not in w.texts
+
+
+def test_takeoff_sets_the_hold_above_home_and_needs_arming():
+    w = World()
+    c = w.commander(home_alt_amsl_m=488.0)
+    assert c.takeoff(500.0) == DENIED and w.texts[-1] == "Takeoff denied: disarmed"
+    c.arm(1.0, 0.0, landed=True)
+    before = w.announced
+    assert c.takeoff(500.0) == ACCEPTED
+    assert c.mode == (MAIN_AUTO, SUB_AUTO_TAKEOFF) and w.announced == before + 1
+    assert c.hold_sp == (1.0, 2.0, -12.0)                 # 500 − 488 m above home
+    assert c.takeoff(math.nan) == ACCEPTED and c.hold_sp[2] == -2.5   # the default altitude
+    assert c.request_mode(CUSTOM, MAIN_AUTO, SUB_AUTO_TAKEOFF) == ACCEPTED
+    assert c.request_mode(CUSTOM, MAIN_AUTO, 4) == mavlink.MAV_RESULT_UNSUPPORTED   # AUTO.MISSION
