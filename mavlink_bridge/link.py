@@ -100,6 +100,17 @@ def codec(source_system: int, source_component: int) -> "mavlink2.MAVLink":
     return mav
 
 
+def reset_parser(mav: "mavlink2.MAVLink") -> int:
+    """Forget a partial frame left in the parser (a datagram is parsed on its own: what did
+    not complete in it is junk, not the start of the next one). Returns the bytes dropped."""
+    left = mav.buf_len()
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+    return left
+
+
 class HeartbeatSender:
     """Sends this component's HEARTBEAT at most once per ``period_s`` when ``tick`` is called."""
 
@@ -155,7 +166,7 @@ def split_frames(data: bytes) -> list[tuple[int, bytes]] | None:
 
 
 def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
-            spin_s: float = 0.0) -> list:
+            spin_s: float = 0.0, junk=None) -> list:
     """The messages that arrive within ``timeout`` [s] (at least one datagram's worth, or none).
 
     On UDP this reads the socket and parses each datagram directly (pymavlink's recv_match
@@ -163,7 +174,8 @@ def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
     it falls back to recv_match. BAD_DATA is returned too, for the caller to count.
     With ``wanted`` (message ids), frames of other ids are not decoded: their bytes go to
     ``skipped(frame)`` (e.g. straight into a .tlog) instead. ``spin_s`` > 0 busy-waits that
-    long before sleeping in select() (lockstep on a core of its own: a faster answer).
+    long before sleeping in select() (lockstep on a core of its own: a faster answer). Each
+    datagram is parsed on its own: a partial frame at its end is dropped, and ``junk()`` called.
     """
     import select as _select
 
@@ -197,6 +209,8 @@ def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
             msgs = conn.mav.parse_buffer(data)
             if msgs:
                 out.extend(msgs)
+            if reset_parser(conn.mav) and junk is not None:
+                junk()
             try:
                 ready, _, _ = _select.select([conn.port], [], [], 0.0)
             except OSError:

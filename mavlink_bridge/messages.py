@@ -45,6 +45,18 @@ class InvalidMessage(ValueError):
     """A message whose fields cannot be applied (NaN/Inf, out of range)."""
 
 
+def bad_data_kind(msg) -> str:
+    """Why pymavlink could not decode a frame (a BAD_DATA message): "bad_signature" (unsigned
+    or wrongly signed on a signed link), "unknown_message" (an id the dialect does not have)
+    or "malformed" (bad CRC, truncated, garbage)."""
+    reason = getattr(msg, "reason", "").lower()
+    if "signature" in reason or "unsigned" in reason:
+        return "bad_signature"
+    if "unknown" in reason:
+        return "unknown_message"
+    return "malformed"
+
+
 def _finite(name: str, *values: float) -> None:
     for v in values:
         if not math.isfinite(v):

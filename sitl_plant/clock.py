@@ -7,8 +7,8 @@
   until the setpoint stamped with that sample's time arrives (so a run is deterministic and
   as fast as both processes allow). Until the first setpoint ever arrives the sample is
   re-sent every 50 ms (wall); if a partner that was there stops answering for
-  ``lockstep_wait_s``, the plant falls back to real-time pacing until setpoints resume, so
-  that the offboard-loss failsafe can act.
+  ``lockstep_wait_s``, the plant falls back to real-time pacing, so that the offboard-loss
+  failsafe can act; the next setpoint that arrives puts it back in lockstep.
 
 The wall clock is read here and nowhere else in the SITL's flight logic.
 """
@@ -21,6 +21,38 @@ from mavlink_bridge.link import mavlink2 as mavlink
 BEACON_IDS = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
 MAX_BEHIND_STEPS = 50      # real time: further behind than this, do not catch up
 LATE_STAMPS_KEPT = 100     # the first late samples' stamps, for diagnosis
+SAMPLES_KEPT = 512         # sample stamps remembered for their answer (then the oldest half go)
+
+
+class LatencyHistogram:
+    """Latencies [ms] in bins of ``bin_ms`` up to ``top_ms`` (and one overflow bin), so a run
+    of any length keeps the same memory; quantiles are read as the upper edge of their bin
+    (at most ``bin_ms`` above the true value), the maximum exactly."""
+
+    def __init__(self, bin_ms: float = 0.01, top_ms: float = 200.0):
+        self.bin_ms = bin_ms
+        self.counts = [0] * (int(round(top_ms / bin_ms)) + 1)
+        self.n = 0
+        self.max_ms: float | None = None
+
+    def add(self, ms: float) -> None:
+        i = min(int(ms / self.bin_ms), len(self.counts) - 1) if ms > 0.0 else 0
+        self.counts[i] += 1
+        self.n += 1
+        self.max_ms = ms if self.max_ms is None or ms > self.max_ms else self.max_ms
+
+    def quantile(self, q: float) -> float | None:
+        """The q-quantile (the latency of sample ⌊q·n⌋ in sorted order, as a sorted list
+        would give), rounded up to its bin's edge; the overflow bin reports the maximum."""
+        if not self.n:
+            return None
+        k = min(self.n - 1, int(q * self.n))
+        seen = 0
+        for i, c in enumerate(self.counts):
+            seen += c
+            if seen > k:
+                return self.max_ms if i == len(self.counts) - 1 else min((i + 1) * self.bin_ms, self.max_ms)
+        return self.max_ms
 
 
 class SampleBook:
@@ -31,9 +63,9 @@ class SampleBook:
 
     def __init__(self):
         self.sample_wall: dict[int, float] = {}       # sample stamp [ms] → wall time sent
-        self.answered: set[int] = set()
+        self.answered: set[int] = set()               # ⊆ sample_wall's stamps
         self.last_sample_ms: int | None = None
-        self.latencies_ms: list[float] = []
+        self.latency = LatencyHistogram()
         self.cycles = 0
         self.late_or_missing = 0
         self.late_stamps_ms: list[int] = []
@@ -47,26 +79,25 @@ class SampleBook:
         self.answered.discard(prev)
         self.last_sample_ms = ms
         self.sample_wall[ms] = time.perf_counter()
-        if len(self.sample_wall) > 512:
-            for k in sorted(self.sample_wall)[:256]:
+        if len(self.sample_wall) > SAMPLES_KEPT:
+            old = sorted(self.sample_wall)[: SAMPLES_KEPT // 2]
+            for k in old:
                 del self.sample_wall[k]
+            self.answered.difference_update(old)
 
     def answer(self, stamp_ms: int, counting: bool) -> None:
         if stamp_ms in self.sample_wall and stamp_ms not in self.answered:
             self.answered.add(stamp_ms)
             if counting:
                 self.cycles += 1
-                self.latencies_ms.append(1e3 * (time.perf_counter() - self.sample_wall[stamp_ms]))
+                self.latency.add(1e3 * (time.perf_counter() - self.sample_wall[stamp_ms]))
 
     def stats(self) -> dict:
-        lat = sorted(self.latencies_ms)
-
-        def pct(q):
-            return lat[min(len(lat) - 1, int(q * len(lat)))] if lat else None
+        h = self.latency
         return {"cycles": self.cycles, "late_or_missing_setpoints": self.late_or_missing,
                 "late_stamps_s": [ms / 1000.0 for ms in self.late_stamps_ms],
-                "latency_ms_p50": pct(0.5), "latency_ms_p99": pct(0.99),
-                "latency_ms_max": lat[-1] if lat else None}
+                "latency_ms_p50": h.quantile(0.5), "latency_ms_p99": h.quantile(0.99),
+                "latency_ms_max": h.max_ms}
 
 
 class Pacer:
@@ -83,11 +114,12 @@ class Pacer:
         self.degraded = False
 
     def setpoint(self, stamp_ms: int) -> None:
-        """A setpoint stamped ``stamp_ms`` arrived: the wait for it (or an older sample) ends."""
+        """A setpoint stamped ``stamp_ms`` arrived: the wait for that sample ends; after a
+        fall-back to real time, lockstep resumes (the next sample is waited for again)."""
         self.partner_seen = True
         if self.waiting_ms is not None and stamp_ms >= self.waiting_ms:
             self.waiting_ms = None
-            self.degraded = False
+        self.degraded = False
 
     def run(self, should_stop) -> None:
         wall0 = time.perf_counter()

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import socket
 
-from mavlink_bridge.link import codec, mavlink2 as mavlink, setup_signing
+from mavlink_bridge.link import codec, reset_parser, setup_signing
 
 from .streams import StreamSchedule
 
@@ -46,13 +46,9 @@ class UdpEndpoint:
         except OSError:
             pass      # nobody listening (ICMP refused): UDP, so nothing to do
 
-    def reset_parser(self) -> None:
+    def reset_parser(self) -> int:
         """Forget any partial frame: each datagram is parsed on its own."""
-        mav = self.mav
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        mav.have_prefix_error = False
+        return reset_parser(self.mav)
 
     def close(self) -> None:
         self.sock.close()

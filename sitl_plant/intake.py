@@ -2,13 +2,19 @@
 
 A datagram that does not parse, carries an unknown message, targets another vehicle, is
 unsigned on a signed link, or holds NaN/Inf or out-of-range fields is counted by kind and
-dropped; only what passes reaches the server as a command or a setpoint.
+dropped (``rejected``: reported in STATUSTEXT); only what passes reaches the server as a
+command or a setpoint. A valid message of the common dialect that this vehicle does not
+implement (a ground station's PARAM_REQUEST_READ, MISSION_REQUEST_LIST, FILE_TRANSFER_PROTOCOL,
+…) is ordinary traffic, not an attack: counted as ``unsupported``, without effect and without
+a warning.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mavlink_bridge.messages import InvalidMessage, Limits, decode_attitude_target, decode_torque_setpoint
+from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.messages import (
+    InvalidMessage, Limits, bad_data_kind, decode_attitude_target, decode_torque_setpoint)
 
 from .endpoint import UdpEndpoint
 
@@ -23,7 +29,8 @@ class Counters:
     rx_messages: int = 0
     malformed: int = 0                   # did not parse (bad CRC, truncated, garbage)
     bad_signature: int = 0               # unsigned or wrongly signed on a signed link
-    unknown_message: int = 0             # parsed, but not a message this vehicle takes
+    unknown_message: int = 0             # an id no dialect we know has
+    unsupported: int = 0                 # a valid message this vehicle does not implement
     wrong_target: int = 0
     invalid_field: int = 0               # NaN/Inf or out of range
     commands: int = 0
@@ -55,19 +62,13 @@ class Intake:
         except Exception:      # pymavlink raises a variety of errors on hostile bytes
             msgs = []
             c.malformed += 1
-        if link.mav.buf_len():
+        if link.reset_parser():
             c.malformed += 1
-        link.reset_parser()
         good = []
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
-                reason = getattr(msg, "reason", "").lower()
-                if "signature" in reason or "unsigned" in reason:
-                    c.bad_signature += 1
-                elif "unknown" in reason:
-                    c.unknown_message += 1
-                else:
-                    c.malformed += 1
+                kind = bad_data_kind(msg)
+                setattr(c, kind, getattr(c, kind) + 1)
                 continue
             c.rx_messages += 1
             good.append(msg)
@@ -79,8 +80,8 @@ class Intake:
         return ts in (0, self.system_id) and tc in (0, self.component_id)
 
     def classify(self, msg) -> tuple[str, object]:
-        """("ignored", None), ("command", msg), ("setpoint", (setpoint, stamp [ms])) or
-        ("rejected", reason or None) (counted)."""
+        """("ignored", None), ("command", msg), ("setpoint", (setpoint, stamp [ms])),
+        ("unsupported", None) or ("rejected", reason or None) (the last two counted)."""
         kind = msg.get_type()
         if kind in IGNORED:
             return "ignored", None
@@ -94,9 +95,12 @@ class Intake:
             decode, stamp_ms = decode_torque_setpoint, msg.time_usec // 1000
         elif kind == "SET_ATTITUDE_TARGET":
             decode, stamp_ms = decode_attitude_target, msg.time_boot_ms
-        else:
+        elif msg.get_msgId() not in mavlink.mavlink_map:      # an id the dialect lacks
             self.count.unknown_message += 1
             return "rejected", None
+        else:
+            self.count.unsupported += 1
+            return "unsupported", None
         try:
             sp = decode(msg, self.limits)
         except InvalidMessage as e:

@@ -196,7 +196,7 @@ class SitlServer:
     def on_message(self, link: UdpEndpoint, msg) -> bool:
         """Handle one parsed message; False if it was rejected (counted)."""
         verdict, payload = self.intake.classify(msg)
-        if verdict == "ignored":
+        if verdict in ("ignored", "unsupported"):
             return True
         if verdict == "command":
             return self.on_command(link, msg)

@@ -24,7 +24,7 @@ import numpy as np
 
 from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, receive
 from mavlink_bridge.messages import (
-    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
+    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, bad_data_kind, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)
 from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
 from flight_common.vehicle import VehicleParams
@@ -109,6 +109,10 @@ class OffboardNode:
         self.autopilot_armed = False
         self.autopilot_mode = (0, 0)
         self.heartbeat = HeartbeatSender(self.conn)
+        # what arrived: decoded messages; frames of ids this process does not use (logged,
+        # not decoded); frames that could not be decoded, by kind
+        self.rx = {"messages": 0, "not_decoded": 0, "malformed": 0, "bad_signature": 0,
+                   "unknown_message": 0}
         self.telemetry = LinkMonitor(options.stale_timeout_s)
 
     # ---------------------------------------------------------------- link helpers
@@ -256,7 +260,7 @@ class OffboardNode:
         self.say("[offboard] landed and disarmed")
         log = np.asarray(self.rows, dtype=float)
         metrics = compute_metrics(log, duration_s=scen.duration_s, settle_after_s=scen.settle_after_s)
-        return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall,
+        return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall, "rx": dict(self.rx),
                                     "settle_after_s": scen.settle_after_s,
                                     "control_rate_hz": self.control_rate_hz, **metrics})
 
@@ -267,19 +271,30 @@ class OffboardNode:
         if self.tlog is not None and msg.get_type() != "BAD_DATA":
             self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + msg.get_msgbuf())
 
+    def _junk(self) -> None:
+        self.rx["malformed"] += 1
+
     def _log_raw(self, data: bytes) -> None:
+        self.rx["not_decoded"] += 1
         if self.tlog is not None:
             self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + data)
 
     def _recv(self, timeout: float):
-        """The next message (or None after ``timeout``), logged to the .tlog."""
-        if not self._inbox:
-            self._inbox.extend(receive(self.conn, timeout, WANTED, self._log_raw, self.opt.spin_s))
+        """The next decoded message (or None after ``timeout``), logged to the .tlog; frames
+        that could not be decoded are counted in ``rx`` by kind and dropped."""
+        while True:
             if not self._inbox:
-                return None
-        msg = self._inbox.popleft()
-        self._log(msg)
-        return msg
+                self._inbox.extend(receive(self.conn, timeout, WANTED, self._log_raw, self.opt.spin_s,
+                                           junk=self._junk))
+                if not self._inbox:
+                    return None
+            msg = self._inbox.popleft()
+            if msg.get_type() == "BAD_DATA":
+                self.rx[bad_data_kind(msg)] += 1
+                continue
+            self.rx["messages"] += 1
+            self._log(msg)
+            return msg
 
     def close(self) -> None:
         if self.tlog is not None:
