@@ -10,7 +10,8 @@
   ``lockstep_wait_s``, the plant falls back to real-time pacing, so that the offboard-loss
   failsafe can act; the next setpoint that arrives puts it back in lockstep.
 
-The wall clock is read here and nowhere else in the SITL's flight logic.
+The wall clock paces the physics here and nowhere else (the server reads it only for the
+heartbeat and reject-report timers).
 """
 from __future__ import annotations
 
@@ -113,13 +114,16 @@ class Pacer:
         self.wait_started = 0.0
         self.degraded = False
 
-    def setpoint(self, stamp_ms: int) -> None:
-        """A setpoint stamped ``stamp_ms`` arrived: the wait for that sample ends; after a
-        fall-back to real time, lockstep resumes (the next sample is waited for again)."""
+    def setpoint(self, stamp_ms: int, last_sample_ms: int | None) -> None:
+        """A setpoint stamped ``stamp_ms`` arrived: the wait for that sample ends. After a
+        fall-back to real time, an answer to the latest sample (not a late answer to an old
+        one) resumes lockstep: the next sample is waited for again."""
         self.partner_seen = True
         if self.waiting_ms is not None and stamp_ms >= self.waiting_ms:
             self.waiting_ms = None
-        self.degraded = False
+        if self.degraded and last_sample_ms is not None and stamp_ms >= last_sample_ms:
+            self.degraded = False
+            self.srv.statustext(mavlink.MAV_SEVERITY_INFO, "Lockstep partner back: lockstep resumed")
 
     def run(self, should_stop) -> None:
         wall0 = time.perf_counter()

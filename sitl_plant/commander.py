@@ -6,7 +6,8 @@ Pure: no socket and no clock of its own. Time comes from ``now()`` (the plant's 
 vehicle's position from ``where()`` (when a hold or take-off setpoint is taken); what it
 says goes to ``text(severity, message)`` (the server turns it into STATUSTEXT) and every
 change of armed state or mode calls ``announce()`` (the server sends a HEARTBEAT at once).
-Command handlers return a MAV_RESULT.
+Command handlers return a MAV_RESULT, or raise ``InvalidCommand`` for a field that cannot be
+used (NaN, Inf, an impossible value), which the server counts and ACKs DENIED.
 
 Behaviour (the README's "Autopilot behaviour"):
 - arming only landed (or forced with 21196), never in failsafe, and in OFFBOARD only with a
@@ -37,6 +38,10 @@ OFFBOARD = (MAIN_OFFBOARD, 0)
 LOITER = (MAIN_AUTO, SUB_AUTO_LOITER)
 LAND = (MAIN_AUTO, SUB_AUTO_LAND)
 TAKEOFF = (MAIN_AUTO, SUB_AUTO_TAKEOFF)
+
+
+class InvalidCommand(ValueError):
+    """A command field that cannot be used; the message names it."""
 
 
 @dataclass(frozen=True)
@@ -136,7 +141,7 @@ class Commander:
                 return mavlink.MAV_RESULT_DENIED
             self.disarm("Disarmed")
             return mavlink.MAV_RESULT_ACCEPTED
-        raise ValueError(f"param1 {value!r} is neither 0 nor 1")
+        raise InvalidCommand(f"param1 {value!r} is neither 0 nor 1")
 
     def disarm(self, why: str) -> None:
         self.armed = False
@@ -148,7 +153,7 @@ class Commander:
     def request_mode(self, base_mode: float, main: float, sub: float) -> int:
         """MAV_CMD_DO_SET_MODE with PX4's custom main and sub modes."""
         if not all(math.isfinite(v) for v in (base_mode, main, sub)):
-            raise ValueError(f"mode ({base_mode}, {main}, {sub}) is not finite")
+            raise InvalidCommand(f"mode ({base_mode}, {main}, {sub}) is not finite")
         if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mavlink.MAV_RESULT_UNSUPPORTED
         main, sub = int(main), int(sub)

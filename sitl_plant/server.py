@@ -27,7 +27,7 @@ from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import Limits
 
 from .clock import Pacer, SampleBook
-from .commander import Commander, CommanderSettings
+from .commander import Commander, CommanderSettings, InvalidCommand
 from .endpoint import UdpEndpoint
 from .intake import Counters, Intake
 from .onboard import OnboardLoops
@@ -118,7 +118,8 @@ class SitlServer:
 
     def _announce(self) -> None:
         """The commander changed armed state or mode: say so, and send HEARTBEATs now."""
-        self.log(f"[sitl t={self.t:7.3f}] mode {self.commander.mode_name()}")
+        c = self.commander
+        self.log(f"[sitl t={self.t:7.3f}] {'armed' if c.armed else 'disarmed'}, mode {c.mode_name()}")
         self.send_heartbeats()
 
     # ------------------------------------------------------------------ outgoing
@@ -209,7 +210,7 @@ class SitlServer:
 
     def on_setpoint(self, sp, stamp_ms: int) -> None:
         self.commander.setpoint_received()
-        self.pacer.setpoint(stamp_ms)
+        self.pacer.setpoint(stamp_ms, self.samples.last_sample_ms)
         self.samples.answer(stamp_ms, self.counting())
         self.setpoint = sp
         if self.commander.offboard:
@@ -255,7 +256,7 @@ class SitlServer:
         self._after_ack = []
         try:
             result, valid = handler(p), True
-        except ValueError as e:        # a NaN, Inf or impossible value
+        except InvalidCommand as e:    # a NaN, Inf or impossible value
             self.count.invalid_field += 1
             self.log(f"[sitl] command {cmd} dropped: {e}")
             result, valid = mavlink.MAV_RESULT_DENIED, False
@@ -274,7 +275,7 @@ class SitlServer:
     def cmd_message_interval(self, link: UdpEndpoint, p) -> int:
         mid, interval_us = p[0], p[1]
         if not (math.isfinite(mid) and math.isfinite(interval_us)):
-            raise ValueError(f"message {mid}, interval {interval_us} µs: not finite")
+            raise InvalidCommand(f"message {mid}, interval {interval_us} µs: not finite")
         if int(mid) not in STREAMABLE:
             return mavlink.MAV_RESULT_DENIED
         mid = int(mid)
@@ -292,7 +293,7 @@ class SitlServer:
     def cmd_request_message(self, link: UdpEndpoint, p) -> int:
         mid = p[0]
         if not math.isfinite(mid):
-            raise ValueError(f"message id {mid}: not finite")
+            raise InvalidCommand(f"message id {mid}: not finite")
         if int(mid) not in REQUESTABLE:
             return mavlink.MAV_RESULT_DENIED
         self._after_ack.extend(self.telemetry.messages(link.mav, int(mid)))     # ACK first, as PX4

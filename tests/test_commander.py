@@ -7,7 +7,7 @@ from flight_common.frames import euler_to_quat
 from flight_common.types import VehicleState
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_LAND, SUB_AUTO_LOITER, SUB_AUTO_TAKEOFF
-from sitl_plant.commander import FORCE_ARM_MAGIC, Commander, CommanderSettings
+from sitl_plant.commander import FORCE_ARM_MAGIC, Commander, CommanderSettings, InvalidCommand
 
 ACCEPTED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED
 CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -62,9 +62,9 @@ def test_offboard_needs_a_live_stream_and_arming_needs_the_ground():
     assert c.arm(1.0, FORCE_ARM_MAGIC, landed=False) == ACCEPTED and c.armed and c.arm_count == 1
     assert c.arm(0.0, 0.0, landed=False) == DENIED and c.armed
     assert c.arm(0.0, 0.0, landed=True) == ACCEPTED and not c.armed
-    with pytest.raises(ValueError):
+    with pytest.raises(InvalidCommand):
         c.arm(0.5, 0.0, landed=True)
-    with pytest.raises(ValueError):
+    with pytest.raises(InvalidCommand):
         c.request_mode(CUSTOM, math.nan, 0)
     assert c.request_mode(0, MAIN_OFFBOARD, 0) == mavlink.MAV_RESULT_UNSUPPORTED
 
@@ -127,3 +127,31 @@ def test_takeoff_sets_the_hold_above_home_and_needs_arming():
     assert c.takeoff(math.nan) == ACCEPTED and c.hold_sp[2] == -2.5   # the default altitude
     assert c.request_mode(CUSTOM, MAIN_AUTO, SUB_AUTO_TAKEOFF) == ACCEPTED
     assert c.request_mode(CUSTOM, MAIN_AUTO, 4) == mavlink.MAV_RESULT_UNSUPPORTED   # AUTO.MISSION
+
+
+def test_onboard_loops_restart_their_integrators_at_arming_and_on_a_mode_change():
+    """The commander's arming and mode counters reset the rate and position integrators
+    before the next use (as the old server did at the moment of the change)."""
+    from flight_common.px4_loops import Px4Gains
+    from flight_common.vehicle import VehicleParams
+    from sitl_plant.onboard import OnboardLoops
+    from sitl_plant.plant import Plant
+
+    plant = Plant(VehicleParams())
+    c = Commander(CommanderSettings(), now=lambda: plant.t, where=plant.true_state)
+    ob = OnboardLoops(plant, Px4Gains(), c)
+    g = Px4Gains()
+    bound = g.z_vel_i * 3.0 * plant.dt           # one step of the climb-rate integrator at most
+    assert c.arm(1.0, 0.0, landed=True) == ACCEPTED
+    ob.rate_loop.pid.integral = [0.3, -0.3, 0.2]
+    ob.pos_ctrl.z_int = 4.0                       # planted after arming: the reset is still due
+    ob.control(None)                              # AUTO.LOITER: position loop, then rate loop
+    assert abs(ob.pos_ctrl.z_int) <= bound
+    assert ob.rate_loop.pid.integral == [0.0, 0.0, 0.0]   # landed: the rate integrator holds
+    ob.pos_ctrl.z_int = 4.0
+    c.land()                                      # a mode change through set_mode
+    ob.control(None)
+    assert abs(ob.pos_ctrl.z_int) <= bound
+    ob.pos_ctrl.z_int = 4.0
+    ob.control(None)                              # no change: the integrator carries on
+    assert ob.pos_ctrl.z_int > 4.0 - bound

@@ -110,6 +110,20 @@ def test_a_users_config_dir_comes_first_and_may_extend_a_shipped_preset(tmp_path
     assert "mine" in config.preset_names("controller") and "tuned" in config.preset_names("controller")
 
 
+def test_a_users_preset_may_shadow_and_extend_the_shipped_one_of_the_same_name(tmp_path, monkeypatch):
+    (tmp_path / "scenario").mkdir()
+    (tmp_path / "scenario" / "gust.yaml").write_text("extends: gust\nduration_s: 3.0\n")
+    (tmp_path / "scenario" / "loop.yaml").write_text("extends: loop\n")
+    monkeypatch.setenv(config.CONFIG_DIR_ENV, str(tmp_path))
+    mine = config.load("scenario", "gust")
+    monkeypatch.delenv(config.CONFIG_DIR_ENV)
+    shipped = config.load("scenario", "gust")
+    assert mine.duration_s == 3.0 and shipped.duration_s == 30.0
+    assert mine.disturbances == shipped.disturbances and mine.seed == shipped.seed
+    with pytest.raises(config.ConfigError, match="extends itself"):
+        config.load("scenario", tmp_path / "scenario" / "loop.yaml")
+
+
 def test_config_dir_on_the_command_line_from_another_directory(tmp_path):
     (tmp_path / "mine" / "scenario").mkdir(parents=True)
     (tmp_path / "mine" / "scenario" / "short.yaml").write_text("duration_s: 1.0\nsettle_after_s: 0.5\n")

@@ -51,6 +51,15 @@ def project_modules() -> dict[str, set[str]]:
     return {m: {i for i in imps if i in ours or i.split(".")[0] not in PACKAGES} for m, imps in mods.items()}
 
 
+ALLOWED = {     # besides the standard library and the layer itself (the README's table)
+    "flight_common": set(),
+    "law": {"flight_common", "numpy"},
+    "mavlink_bridge": {"flight_common", "pymavlink"},
+    "sitl_plant": {"flight_common", "mavlink_bridge", "numpy"},
+    "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "numpy", "yaml", "matplotlib", "tqdm"},
+}
+
+
 def layer(module: str) -> str:
     if module.startswith("gvac.law"):
         return "law"
@@ -60,23 +69,17 @@ def layer(module: str) -> str:
 
 
 def violations(graph: dict[str, set[str]]) -> list[str]:
-    """Forbidden edges: flight_common → anything but the standard library; the law → anything
-    but flight_common, itself, the standard library and numpy; sitl_plant → gvac;
-    mavlink_bridge → gvac or sitl_plant."""
+    """Edges outside ALLOWED (the README's table): each layer may import the standard library,
+    itself and what its row names, nothing else."""
     bad = []
     for mod, imps in graph.items():
         src = layer(mod)
         for imp in imps:
             top = imp.split(".")[0]
             dst = layer(imp) if top in PACKAGES else top
-            if src == "flight_common" and top not in STDLIB and dst != "flight_common":
-                bad.append(f"{mod} → {imp}")
-            elif src == "law" and dst not in ("law", "flight_common", "numpy") and top not in STDLIB:
-                bad.append(f"{mod} → {imp}")
-            elif src == "sitl_plant" and top == "gvac":
-                bad.append(f"{mod} → {imp}")
-            elif src == "mavlink_bridge" and top in ("gvac", "sitl_plant"):
-                bad.append(f"{mod} → {imp}")
+            if top in STDLIB or dst == src or dst in ALLOWED[src]:
+                continue
+            bad.append(f"{mod} → {imp}")
     return bad
 
 
@@ -120,7 +123,9 @@ def test_the_checker_finds_forbidden_edges_and_cycles():
         "gvac.law.gains": {"scipy.linalg"},
         "flight_common.frames": {"numpy", "math"},
         "sitl_plant.plant": {"gvac.law.params"},
-        "mavlink_bridge.messages": {"sitl_plant.plant", "gvac"},
+        "mavlink_bridge.messages": {"sitl_plant.plant", "gvac", "numpy"},
+        "sitl_plant.server": {"yaml", "mavlink_bridge.link", "numpy"},
+        "gvac.apps.bench": {"scipy"},
         "gvac.apps.a": {"gvac.apps.b"},
         "gvac.apps.b": {"gvac.apps.a"},
     }
@@ -128,7 +133,8 @@ def test_the_checker_finds_forbidden_edges_and_cycles():
         "gvac.law.channel → sitl_plant.plant", "gvac.law.channel → mavlink_bridge.link",
         "gvac.law.channel → gvac.apps.config", "gvac.law.gains → scipy.linalg",
         "flight_common.frames → numpy", "sitl_plant.plant → gvac.law.params",
-        "mavlink_bridge.messages → sitl_plant.plant", "mavlink_bridge.messages → gvac"])
+        "mavlink_bridge.messages → sitl_plant.plant", "mavlink_bridge.messages → gvac",
+        "mavlink_bridge.messages → numpy", "sitl_plant.server → yaml", "gvac.apps.bench → scipy"])
     assert cycles(graph) == [["gvac.apps.a", "gvac.apps.b", "gvac.apps.a"]]
 
 

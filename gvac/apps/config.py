@@ -107,13 +107,26 @@ def _read_with_extends(kind: str, path: Path, seen: tuple) -> dict:
         return data
     if not isinstance(base_name, str):
         raise ConfigError(f"{path}: extends: expected a preset name, got {base_name!r}")
-    sibling = path.parent / f"{base_name}.yaml"
-    base = sibling if sibling.is_file() else resolve(kind, base_name)
-    if not base.is_file():
+    base = _base_of(kind, path, base_name)
+    if base is None and (path.parent / f"{base_name}.yaml").resolve() == path.resolve():
+        raise ConfigError(f"{path}: extends: {base_name!r} extends itself")
+    if base is None:
         raise ConfigError(f"{path}: extends: no such {kind} preset {base_name!r}")
     if base.resolve() in seen or base.resolve() == path.resolve():
         raise ConfigError(f"{path}: extends: {base_name!r} extends itself")
     return _merge(_read_with_extends(kind, base, seen + (path.resolve(),)), data)
+
+
+def _base_of(kind: str, path: Path, name: str) -> Path | None:
+    """The file ``extends: name`` in ``path`` means: next to it first, then by preset name in
+    the search folders; a file never extends itself, so a user's ``paper.yaml`` with
+    ``extends: paper`` starts from the shipped ``paper``."""
+    if "/" in name or name.endswith((".yaml", ".yml")):
+        candidates = [Path(name)]
+    else:
+        candidates = [path.parent / f"{name}.yaml"] + [d / kind / f"{name}.yaml" for d in search_dirs()]
+    me = path.resolve()
+    return next((c for c in candidates if c.is_file() and c.resolve() != me), None)
 
 
 def build(kind: str, data, source: str = "<dict>"):

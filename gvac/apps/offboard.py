@@ -292,6 +292,9 @@ class OffboardNode:
             if msg.get_type() == "BAD_DATA":
                 self.rx[bad_data_kind(msg)] += 1
                 continue
+            if msg.get_type().startswith("UNKNOWN_"):      # an id the dialect lacks
+                self.rx["unknown_message"] += 1
+                continue
             self.rx["messages"] += 1
             self._log(msg)
             return msg

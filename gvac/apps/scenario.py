@@ -9,6 +9,7 @@ from flight_common.params import param
 
 from ..law.controller import Reference
 
+
 @dataclass(frozen=True)
 class ReferenceParams:
     """Z_d constant; φ_d, θ_d, ψ_d = offset + amplitude·sin(2πt/period) (the article's form)."""
