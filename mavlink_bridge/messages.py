@@ -57,6 +57,12 @@ def bad_data_kind(msg) -> str:
     return "malformed"
 
 
+def is_unknown_id(msg) -> bool:
+    """A frame whose id the dialect lacks: pymavlink hands it over as an ``UNKNOWN_<id>``
+    message, not as BAD_DATA."""
+    return msg.get_msgId() not in mavlink.mavlink_map
+
+
 def _finite(name: str, *values: float) -> None:
     for v in values:
         if not math.isfinite(v):

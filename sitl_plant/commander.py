@@ -103,12 +103,17 @@ class Commander:
         if (main, sub) == self.mode:
             return
         if (main, sub) == LOITER:
-            s = self.where()
-            self.hold_sp = s.p_ned_m
-            self.hold_yaw = frames.quat_to_euler(s.q_ned_frd)[2]
+            self._hold_here()
         self.mode = (main, sub)
         self.mode_count += 1
         self.announce()
+
+    def _hold_here(self, z_ned_m: float | None = None) -> None:
+        """Hold where the vehicle is, facing as it faces (at ``z_ned_m`` if given)."""
+        s = self.where()
+        p = s.p_ned_m
+        self.hold_sp = p if z_ned_m is None else (p[0], p[1], z_ned_m)
+        self.hold_yaw = frames.quat_to_euler(s.q_ned_frd)[2]
 
     def arm(self, value: float, force_magic: float, landed: bool) -> int:
         """MAV_CMD_COMPONENT_ARM_DISARM (param1 1 arm, 0 disarm; param2 21196 forces)."""
@@ -184,9 +189,7 @@ class Commander:
         alt0 = self.s.home_alt_amsl_m
         self.takeoff_alt_m = (alt_amsl_m - alt0) if math.isfinite(alt_amsl_m) and alt_amsl_m > alt0 \
             else DEFAULT_TAKEOFF_ALT_M
-        s = self.where()
-        self.hold_sp = (s.p_ned_m[0], s.p_ned_m[1], -self.takeoff_alt_m)
-        self.hold_yaw = frames.quat_to_euler(s.q_ned_frd)[2]
+        self._hold_here(z_ned_m=-self.takeoff_alt_m)
         self.mode = TAKEOFF            # the position integrator carries on (no set_mode)
         self.announce()
         return mavlink.MAV_RESULT_ACCEPTED

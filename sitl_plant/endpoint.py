@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import socket
 
-from mavlink_bridge.link import codec, reset_parser, setup_signing
+from mavlink_bridge.link import codec, setup_signing
 
 from .streams import StreamSchedule
 
@@ -45,10 +45,6 @@ class UdpEndpoint:
             self.sock.sendto(data, self.remote)
         except OSError:
             pass      # nobody listening (ICMP refused): UDP, so nothing to do
-
-    def reset_parser(self) -> int:
-        """Forget any partial frame: each datagram is parsed on its own."""
-        return reset_parser(self.mav)
 
     def close(self) -> None:
         self.sock.close()

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.link import reset_parser
 from mavlink_bridge.messages import (
-    InvalidMessage, Limits, bad_data_kind, decode_attitude_target, decode_torque_setpoint)
+    InvalidMessage, Limits, bad_data_kind, decode_attitude_target, decode_torque_setpoint, is_unknown_id)
 
 from .endpoint import UdpEndpoint
 
@@ -62,7 +62,7 @@ class Intake:
         except Exception:      # pymavlink raises a variety of errors on hostile bytes
             msgs = []
             c.malformed += 1
-        if link.reset_parser():
+        if reset_parser(link.mav):
             c.malformed += 1
         good = []
         for msg in msgs:
@@ -95,7 +95,7 @@ class Intake:
             decode, stamp_ms = decode_torque_setpoint, msg.time_usec // 1000
         elif kind == "SET_ATTITUDE_TARGET":
             decode, stamp_ms = decode_attitude_target, msg.time_boot_ms
-        elif msg.get_msgId() not in mavlink.mavlink_map:      # an id the dialect lacks
+        elif is_unknown_id(msg):
             self.count.unknown_message += 1
             return "rejected", None
         else:

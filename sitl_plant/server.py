@@ -83,7 +83,7 @@ class SitlServer:
                                    where=plant.true_state, text=self.statustext,
                                    announce=self._announce)
         self.onboard = OnboardLoops(plant, gains, self.commander)
-        self.telemetry = Telemetry(plant, self.commander, self.onboard, options.home)
+        self.telemetry = Telemetry(plant, self.commander, self.onboard, options.home, limits)
         self.count = Counters()
         self.intake = Intake(self.count, options.system_id, options.component_id, limits)
         self.samples = SampleBook()
@@ -145,8 +145,10 @@ class SitlServer:
                     sampled = True
         if sampled:
             self.samples.sent(self.time_ms(), self.counting())
-        if step - self._hb_step >= self.phys_hz or time.monotonic() - self._hb_wall >= 1.0:
+        if step - self._hb_step >= self.phys_hz:       # 1 Hz of sim time, or of wall time
             self.send_heartbeats()
+        else:
+            self.heartbeat_if_silent()
         self.flush()
         return sampled
 

@@ -82,10 +82,10 @@ class StreamSchedule:
 class Telemetry:
     """Encodes each telemetry message from the vehicle as it is now."""
 
-    def __init__(self, plant: Plant, commander: Commander, onboard, home: tuple[float, float, float]):
+    def __init__(self, plant: Plant, commander: Commander, onboard, home: tuple[float, float, float],
+                 limits: Limits):
         self.plant, self.commander, self.onboard, self.home = plant, commander, onboard, home
-        v = plant.vehicle
-        self.limits = Limits(v.thrust_max_n, v.torque_max_nm)
+        self.limits = limits
         self._meas = None
         self._state_key = None
         self._state_msgs: list = []

@@ -12,7 +12,8 @@ suffix is read as a path.
 
 Any file may start from a preset with ``extends: NAME`` and override keys of it (mappings are
 merged key by key); NAME is looked up first next to the file, then as a preset name (so a
-shipped preset always extends a shipped one, and a file of yours may extend either). Controller files may hold a ``defaults`` channel mapping merged under each of
+shipped preset always extends a shipped one, and a file of yours may extend either).
+Controller files may hold a ``defaults`` channel mapping merged under each of
 ``altitude``, ``roll``, ``pitch``, ``yaw``; inside a channel, ``gain`` is merged under each
 of ``gain_v1``, ``gain_zeta1``, ``gain_v2``, ``gain_zeta2``.
 """
@@ -60,15 +61,20 @@ def preset_names(kind: str) -> list[str]:
     return sorted({p.stem for d in search_dirs() for p in (d / kind).glob("*.yaml")})
 
 
+def _is_path(s: str) -> bool:
+    return "/" in s or s.endswith((".yaml", ".yml"))
+
+
+def _preset_files(kind: str, name: str) -> list[Path]:
+    """Where a preset name may be, in search order."""
+    return [d / kind / f"{name}.yaml" for d in search_dirs()]
+
+
 def resolve(kind: str, name_or_path: str | Path) -> Path:
     s = str(name_or_path)
-    if "/" in s or s.endswith((".yaml", ".yml")):
+    if _is_path(s):
         return Path(s)
-    for d in search_dirs():
-        p = d / kind / f"{s}.yaml"
-        if p.is_file():
-            return p
-    return PRESET_DIR / kind / f"{s}.yaml"
+    return next((p for p in _preset_files(kind, s) if p.is_file()), PRESET_DIR / kind / f"{s}.yaml")
 
 
 def load(kind: str, name_or_path: str | Path):
@@ -112,7 +118,7 @@ def _read_with_extends(kind: str, path: Path, seen: tuple) -> dict:
         raise ConfigError(f"{path}: extends: {base_name!r} extends itself")
     if base is None:
         raise ConfigError(f"{path}: extends: no such {kind} preset {base_name!r}")
-    if base.resolve() in seen or base.resolve() == path.resolve():
+    if base.resolve() in seen:
         raise ConfigError(f"{path}: extends: {base_name!r} extends itself")
     return _merge(_read_with_extends(kind, base, seen + (path.resolve(),)), data)
 
@@ -121,10 +127,10 @@ def _base_of(kind: str, path: Path, name: str) -> Path | None:
     """The file ``extends: name`` in ``path`` means: next to it first, then by preset name in
     the search folders; a file never extends itself, so a user's ``paper.yaml`` with
     ``extends: paper`` starts from the shipped ``paper``."""
-    if "/" in name or name.endswith((".yaml", ".yml")):
+    if _is_path(name):
         candidates = [Path(name)]
     else:
-        candidates = [path.parent / f"{name}.yaml"] + [d / kind / f"{name}.yaml" for d in search_dirs()]
+        candidates = [path.parent / f"{name}.yaml"] + _preset_files(kind, name)
     me = path.resolve()
     return next((c for c in candidates if c.is_file() and c.resolve() != me), None)
 

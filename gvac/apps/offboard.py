@@ -25,7 +25,7 @@ import numpy as np
 from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, receive
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, bad_data_kind, encode_rate_setpoint,
-    encode_torque_setpoint, px4_mode_of)
+    encode_torque_setpoint, is_unknown_id, px4_mode_of)
 from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
 from flight_common.vehicle import VehicleParams
 
@@ -292,7 +292,7 @@ class OffboardNode:
             if msg.get_type() == "BAD_DATA":
                 self.rx[bad_data_kind(msg)] += 1
                 continue
-            if msg.get_type().startswith("UNKNOWN_"):      # an id the dialect lacks
+            if is_unknown_id(msg):
                 self.rx["unknown_message"] += 1
                 continue
             self.rx["messages"] += 1
