@@ -19,7 +19,7 @@ from mavlink_bridge.messages import (
 from .endpoint import UdpEndpoint
 
 # taken without a target check and without effect (ground-station chatter)
-IGNORED = frozenset({"HEARTBEAT", "SYSTEM_TIME", "TIMESYNC", "PARAM_REQUEST_LIST", "PING"})
+IGNORED = frozenset({"HEARTBEAT", "SYSTEM_TIME", "PARAM_REQUEST_LIST", "PING"})
 COMMANDS = frozenset({"COMMAND_LONG", "COMMAND_INT"})
 
 
@@ -36,12 +36,18 @@ class Counters:
     commands: int = 0
     setpoints_applied: int = 0
     setpoints_not_offboard: int = 0      # accepted for the stream check, not applied
+    in_arrival_order: int = 0            # from a sender not stamping with our samples' time
+    reordered: int = 0                   # stamped at or before the applied one: not applied
+    duplicate: int = 0                   # an exact repeat of the applied one: not applied
+    from_future: int = 0                 # stamped after the newest sample sent: invalid
+    timesync: int = 0                    # TIMESYNC requests answered
     lockstep_missed: int = 0
     realtime_overruns: int = 0
 
     @property
     def rejected(self) -> int:
-        return self.malformed + self.bad_signature + self.unknown_message + self.wrong_target + self.invalid_field
+        return (self.malformed + self.bad_signature + self.unknown_message + self.wrong_target
+                + self.invalid_field + self.from_future)
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in Counters.__dataclass_fields__}
@@ -80,11 +86,14 @@ class Intake:
         return ts in (0, self.system_id) and tc in (0, self.component_id)
 
     def classify(self, msg) -> tuple[str, object]:
-        """("ignored", None), ("command", msg), ("setpoint", (setpoint, stamp [ms])),
-        ("unsupported", None) or ("rejected", reason or None) (the last two counted)."""
+        """("ignored", None), ("timesync", msg), ("command", msg), ("setpoint", (setpoint,
+        stamp [µs])), ("unsupported", None) or ("rejected", reason or None) (the last two
+        counted). SET_ATTITUDE_TARGET's stamp is time_boot_ms, so its µs end in 000."""
         kind = msg.get_type()
         if kind in IGNORED:
             return "ignored", None
+        if kind == "TIMESYNC":
+            return "timesync", msg
         if not self.targets_us(msg):
             self.count.wrong_target += 1
             return "rejected", None
@@ -92,9 +101,9 @@ class Intake:
             self.count.commands += 1
             return "command", msg
         if kind == "SET_ACTUATOR_CONTROL_TARGET":
-            decode, stamp_ms = decode_torque_setpoint, msg.time_usec // 1000
+            decode, stamp_us = decode_torque_setpoint, msg.time_usec
         elif kind == "SET_ATTITUDE_TARGET":
-            decode, stamp_ms = decode_attitude_target, msg.time_boot_ms
+            decode, stamp_us = decode_attitude_target, msg.time_boot_ms * 1000
         elif is_unknown_id(msg):
             self.count.unknown_message += 1
             return "rejected", None
@@ -106,4 +115,4 @@ class Intake:
         except InvalidMessage as e:
             self.count.invalid_field += 1
             return "rejected", str(e)
-        return "setpoint", (sp, stamp_ms)
+        return "setpoint", (sp, stamp_us)

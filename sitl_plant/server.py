@@ -89,7 +89,9 @@ class SitlServer:
         self.samples = SampleBook()
         self.pacer = Pacer(self, options.lockstep, options.lockstep_wait_s, options.lockstep_spin_s,
                            self.phys_hz)
-        self.setpoint = None                 # the latest valid offboard setpoint
+        self.setpoint = None                 # the newest valid offboard setpoint
+        self.setpoint_stamp_us: int | None = None
+        self.sample_stamped = False          # the sender stamps setpoints with our samples' time
         self._hb_wall = 0.0
         self._hb_step = -10**9
         self._last_reject_report = (0.0, 0)
@@ -204,21 +206,57 @@ class SitlServer:
         if verdict == "command":
             return self.on_command(link, msg)
         if verdict == "setpoint":
-            self.on_setpoint(*payload)
+            return self.on_setpoint(*payload)
+        if verdict == "timesync":
+            self.on_timesync(link, payload)
             return True
         if payload:
             self.log(f"[sitl] dropped: {payload}")
         return False
 
-    def on_setpoint(self, sp, stamp_ms: int) -> None:
+    def on_setpoint(self, sp, stamp_us: int) -> bool:
+        """The newest setpoint wins, once the sender stamps its setpoints with the sample they
+        answer (as ``gvac offboard`` and any lockstep partner do; the first setpoint whose stamp
+        equals a sample's tells): from then on one stamped after the newest sample sent is
+        invalid (False: counted as rejected, releases no lockstep wait), and one stamped at or
+        before the one applied is not applied (an exact repeat counts as ``duplicate``, anything
+        else as ``reordered``: late, or overtaken on the link). Before that, setpoints apply
+        in the order they arrive, as PX4 applies them (clients stamp 0 or their own clock)."""
+        c = self.count
+        newest_ms = self.samples.last_sample_ms
+        if not self.sample_stamped and stamp_us % 1000 == 0 and stamp_us // 1000 in self.samples.sample_wall:
+            self.sample_stamped = True
+        if not self.sample_stamped:
+            c.in_arrival_order += 1
+        elif stamp_us > 1000 * (newest_ms if newest_ms is not None else self.time_ms()):
+            c.from_future += 1
+            self.log(f"[sitl] setpoint stamped {stamp_us} µs, after the newest sample: dropped")
+            return False
+        elif self.setpoint_stamp_us is not None and stamp_us <= self.setpoint_stamp_us:
+            if stamp_us == self.setpoint_stamp_us and sp == self.setpoint:
+                c.duplicate += 1
+            else:
+                c.reordered += 1
+            return True
+        stamp_ms = stamp_us // 1000
         self.commander.setpoint_received()
-        self.pacer.setpoint(stamp_ms, self.samples.last_sample_ms)
+        self.pacer.setpoint(stamp_ms, newest_ms)
         self.samples.answer(stamp_ms, self.counting())
-        self.setpoint = sp
+        self.setpoint, self.setpoint_stamp_us = sp, stamp_us
         if self.commander.offboard:
-            self.count.setpoints_applied += 1
+            c.setpoints_applied += 1
         else:
-            self.count.setpoints_not_offboard += 1
+            c.setpoints_not_offboard += 1
+        return True
+
+    def on_timesync(self, link: UdpEndpoint, msg) -> None:
+        """As PX4: a request (tc1 = 0) is answered with tc1 = this vehicle's time [ns] (sim
+        time since boot, the clock of every stamp it sends) and the request's ts1; answers
+        to requests of ours (tc1 ≠ 0) do not arise, since this SITL sends none."""
+        if msg.tc1 != 0:
+            return
+        self.count.timesync += 1
+        link.send(link.mav.timesync_encode(int(round(self.t * 1e9)), msg.ts1))
 
     def report_rejects(self) -> None:
         n = self.count.rejected

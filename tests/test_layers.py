@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("flight_common", "gvac", "sitl_plant", "mavlink_bridge")
+PACKAGES = ("flight_common", "gvac", "sitl_plant", "mavlink_bridge", "impair")
 MAX_LINES = 400
 STDLIB = set(sys.stdlib_module_names) | {"__future__"}
 
@@ -53,10 +53,11 @@ def project_modules() -> dict[str, set[str]]:
 
 ALLOWED = {     # besides the standard library and the layer itself (the README's table)
     "flight_common": set(),
+    "impair": set(),
     "law": {"flight_common", "numpy"},
     "mavlink_bridge": {"flight_common", "pymavlink"},
     "sitl_plant": {"flight_common", "mavlink_bridge", "numpy"},
-    "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "numpy", "yaml", "matplotlib", "tqdm"},
+    "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "impair", "numpy", "yaml", "matplotlib", "tqdm"},
 }
 
 

@@ -254,6 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
     clock.add_argument("--lockstep", action="store_true", default=True, help="deterministic (default)")
     clock.add_argument("--realtime", action="store_false", dest="lockstep")
     p.add_argument("--port", type=int, default=14540, help="UDP port of the offboard link (0: a free one)")
+    p.add_argument("--impair", default=None, metavar="SPEC",
+                   help='real time only: an impaired link between the two processes, e.g. '
+                        '"loss=0.1,jitter=10ms" or "up:loss=0.2,down:delay=5ms" (keys: README)')
+    p.add_argument("--seed", type=int, default=None, help="seed of the impairment (overrides seed= in SPEC)")
     p.add_argument("--out", default="out/fly")
     p.set_defaults(func=cmd_fly)
     return ap

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import types
 import typing
 from pathlib import Path
 
@@ -218,6 +219,12 @@ def _number(value, md, source, path, integer=False):
 
 def _value(tp, value, md, source, path):
     origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType) and set(typing.get_args(tp)) == {float, str}:
+        if isinstance(value, str):
+            if value not in md.get("choices", ()):
+                _fail(source, path, f"expected a number or one of {', '.join(md['choices'])}, got {value!r}")
+            return value
+        return _number(value, md, source, path)
     if dataclasses.is_dataclass(tp):
         return _build(tp, value, source, path)
     if tp is bool:

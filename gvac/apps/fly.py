@@ -14,7 +14,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .config import load_setup
+from dataclasses import replace
+
+from impair import ImpairmentError, ImpairmentProxy, parse_impairment
+
+from .config import ConfigError, load_setup
 from .metrics import write_json
 
 
@@ -41,25 +45,49 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def impairment_of(args):
+    """The --impair spec (None without one); refused with --lockstep, where a delay would only
+    stretch wall time (the plant waits for every setpoint)."""
+    text = getattr(args, "impair", None)
+    if text is None:
+        return None
+    if args.lockstep:
+        raise ConfigError("--impair needs --realtime: in lockstep the plant waits for every "
+                          "setpoint, so delay and loss would not reach the physics")
+    try:
+        spec = parse_impairment(text)
+    except ImpairmentError as e:
+        raise ConfigError(f"--impair: {e}") from None
+    seed = getattr(args, "seed", None)
+    return spec if seed is None else replace(spec, seed=seed)
+
+
 def fly(args) -> int:
     _, _, scen = load_setup(args)          # fail early, before any process
+    impairment = impairment_of(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     port = args.port or free_udp_port()
+    proxy = None
+    sitl_target = port
+    if impairment is not None:
+        proxy = ImpairmentProxy(impairment, ("127.0.0.1", port)).start()
+        sitl_target = proxy.listen_port
     mode = "--lockstep" if args.lockstep else "--realtime"
     spin = ["--spin-ms", "2"] if args.lockstep and (os.cpu_count() or 1) >= 2 else []
     common = ["--scenario", str(args.scenario), "--vehicle", str(args.vehicle)]
     if args.physics_rate:
         common += ["--physics-rate", str(args.physics_rate)]
     sitl_cmd = [sys.executable, "-m", "gvac", "sitl", mode, *common,
-                "--offboard", f"127.0.0.1:{port}", "--offboard-local-port", "0",
+                "--offboard", f"127.0.0.1:{sitl_target}", "--offboard-local-port", "0",
                 "--gcs", "127.0.0.1:14550", "--gcs-local-port", "0",
                 "--stats-out", str(out / "sitl_stats.json"), *spin]
     off_cmd = [sys.executable, "-m", "gvac", "offboard", *common, "--controller", str(args.controller),
                "--output", args.output, "--connect", f"udpin:127.0.0.1:{port}", "--out", str(out), *spin]
     if args.control_rate:
         off_cmd += ["--control-rate", str(args.control_rate)]
-    print(f"gvac fly: SITL ({mode[2:]}) and offboard controller ({args.output}) on udp 127.0.0.1:{port}")
+    print(f"gvac fly: SITL ({mode[2:]}) and offboard controller ({args.output}) on udp 127.0.0.1:{port}"
+          + (f", through the impairment proxy on {sitl_target} ({impairment.text})" if proxy else ""))
     with open(out / "sitl.log", "w") as sitl_log:
         sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT,
                                 preexec_fn=pin_to(0) if args.lockstep else None)
@@ -79,6 +107,8 @@ def fly(args) -> int:
             except subprocess.TimeoutExpired:
                 sitl.kill()
                 sitl.wait()
+            if proxy is not None:
+                proxy.stop()
     if rc != 0:
         print(f"gvac fly: the offboard controller exited with {rc}; SITL output in {out}/sitl.log",
               file=sys.stderr)
@@ -97,7 +127,11 @@ def fly(args) -> int:
         "latency_ms_p50": stats["latency_ms_p50"], "latency_ms_p99": stats["latency_ms_p99"],
         "real_time_factor": scen.duration_s / wall if wall else None,
         "rejected_messages": stats["rejected"],
+        "setpoints": {k: stats["counters"][k] for k in ("setpoints_applied", "reordered", "duplicate",
+                                                        "from_future")},
     }
+    if proxy is not None:
+        metrics["transport"]["impairment"] = proxy.stats()
     write_json(metrics_path, metrics)
     t = metrics["transport"]
     print(f"transport: {t['mode']}, {t['cycles']} cycles, {t['late_or_missing_setpoints']} late or missing, "

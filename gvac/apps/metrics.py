@@ -45,7 +45,7 @@ def _rmse(e: np.ndarray) -> float:
 
 
 def compute_metrics(log: np.ndarray, *, duration_s: float, settle_after_s: float) -> dict:
-    """Per-channel RMSE over the run, max |error| for t ≥ settle, RMSE of the middle and
+    """Per-channel RMSE over the run, max |error| and RMSE for t ≥ settle, RMSE of the middle and
     last thirds of the run; peak commanded thrust and torque; saturated fraction."""
     col = {n: i for i, n in enumerate(LOG_COLUMNS)}
     t = log[:, col["t"]]
@@ -59,6 +59,7 @@ def compute_metrics(log: np.ndarray, *, duration_s: float, settle_after_s: float
         channels[c] = {
             "rmse": _rmse(e),
             "max_abs_after_settle": float(np.max(np.abs(e[settled]))) if settled.any() else math.nan,
+            "rmse_after_settle": _rmse(e[settled]),
             "rmse_middle_third": _rmse(e[mid]),
             "rmse_last_third": _rmse(e[last]),
         }

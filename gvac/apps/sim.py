@@ -19,6 +19,7 @@ from flight_common.vehicle import VehicleParams
 from sitl_plant.plant import Plant
 
 from ..law.params import vehicle_model
+from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
@@ -58,7 +59,12 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     ctrl_hz = control_rate_hz or scenario.control_rate_hz
     ratio = steps_per_control(phys_hz, ctrl_hz)
     plant = make_plant(vehicle, scenario, phys_hz)
-    ctrl = make_controller(controller, vehicle_model(vehicle), output)
+    model = vehicle_model(vehicle)
+    ctrl = make_controller(controller, model, output)
+    # delay compensation: auto knows the scenario's sample-to-actuation latency exactly
+    setting = delay_setting(controller.delay_compensation)
+    horizon = scenario.latency_s if setting is None else setting
+    predictor = DelayPredictor(model, output) if horizon > 0.0 else None
     rate_loop = RateLoop(Px4Gains(), plant.vehicle) if output == "rates" else None
     current = None
     n_steps = int(round(scenario.duration_s * phys_hz))
@@ -77,7 +83,12 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
         if k % ratio == 0:
             meas = plant.measure()
             ref = reference_at(scenario.reference, t)
-            cmd, status = ctrl.update(meas, ref)
+            if predictor is None:
+                cmd, status = ctrl.update(meas, ref)
+            else:
+                cmd, status = ctrl.update(predictor.predict(meas, horizon),
+                                          reference_at(scenario.reference, t + horizon))
+                predictor.record(t + horizon, cmd.thrust_n, cmd.torque_frd_nm, cmd.rates_frd_radps)
             rows.append(log_row(t, ref, plant.true_state(), cmd, status))
             pending.append((t + latency - 0.5 * dt, cmd))
         while pending and pending[0][0] <= t:
@@ -98,5 +109,7 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     metrics = {"scenario": names[1], "controller": names[0], "sim_time_s": scenario.duration_s,
                "wall_time_s": wall, "real_time_factor": scenario.duration_s / wall if wall > 0 else math.inf,
                "settle_after_s": scenario.settle_after_s, "physics_rate_hz": phys_hz,
-               "control_rate_hz": ctrl_hz, "output": output, **m}
+               "control_rate_hz": ctrl_hz, "output": output,
+               "delay_compensation": {"setting": controller.delay_compensation, "horizon_s": horizon},
+               **m}
     return SimResult(log, metrics, plant.disturbances.gust_windows())

@@ -24,7 +24,7 @@ from flight_common.types import VehicleState
 
 from .channel import ChannelStatus
 from .controller import Command, ControllerStatus, Reference
-from .params import VehicleModel
+from .params import VehicleModel, delay_compensation_param
 from .stepclock import StepClock
 
 
@@ -40,6 +40,7 @@ class PidParams:
     max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True)
     nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True)
     dt_max_s: float = param(0.05, "s", 0.0, lo_open=True)
+    delay_compensation: float | str = delay_compensation_param()
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class GeometricParams:
     k_x: float = param(16.1, "N/m", 0.0)
     k_v: float = param(9.7, "N/(m/s)", 0.0)
     max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True)
+    delay_compensation: float | str = delay_compensation_param()
 
 
 def _status(t: float, errors, rate_errors, u, saturated) -> ControllerStatus:

@@ -11,6 +11,14 @@ GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
 INF = math.inf
 
 
+def delay_compensation_param():
+    """The ``delay_compensation`` key every controller kind has (``gvac.law.predictor``)."""
+    return param("auto", "s", 0.0, 1.0, choices=("auto", "off"),
+                 doc="act on the state predicted to when the setpoint takes effect: auto (the "
+                     "delay measured over MAVLink; in gvac sim the scenario's latency), off, or "
+                     "that many seconds")
+
+
 @dataclass(frozen=True)
 class GainParams:
     """Function gain G(ρ) = min(k0 + p1·B(|ρ|)^p2, gmax), B by type (SPEC §3, Table 1).
@@ -87,6 +95,7 @@ class ControllerParams:
     dt_max_s: float = param(0.05, "s", 0.0, lo_open=True,
                             doc="longest step integrated at once (a longer gap is clamped)")
     nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True, doc="step of the first update")
+    delay_compensation: float | str = delay_compensation_param()
 
 
 @dataclass(frozen=True)
@@ -98,9 +107,10 @@ class VehicleModel:
     thrust_max_n: float
     torque_max_nm: tuple[float, float, float]
     thrust_min_n: float = 0.0
+    motor_time_constant_s: float = 0.0    # first-order motor lag (delay compensation only)
 
 
 def vehicle_model(v: VehicleParams) -> VehicleModel:
-    """What the controller knows of a vehicle: mass, inertia, g and actuator limits."""
+    """What the controller knows of a vehicle: mass, inertia, g, actuator limits and lag."""
     return VehicleModel(v.mass_kg, tuple(v.inertia_kgm2), v.gravity_mps2, v.thrust_max_n,
-                        v.torque_max_nm, v.thrust_min_n)
+                        v.torque_max_nm, v.thrust_min_n, v.motor_time_constant_s)

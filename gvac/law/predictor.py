@@ -1,0 +1,156 @@
+"""Delay compensation: the state a setpoint will meet, predicted from the model and the
+commands still in flight.
+
+A setpoint computed from the sample stamped t takes effect at t + D (D: sample age on
+arrival, computing, the way up). Acting on the state at t, a high-gain law answers an error
+that has moved on by then; acting on the state predicted to t + D it answers the error it
+will meet. The prediction integrates the rigid body the controller knows (mass, inertia,
+gravity, thrust along body −z; no drag, no disturbance: those stay with the law's adaptive
+terms) from the measured state over D, with the inputs the vehicle will have received:
+
+- torque path: the commands already sent, each from the time it takes effect, through the
+  motors' first-order lag (``VehicleModel.motor_time_constant_s``), which is tracked from
+  one sample to the next;
+- rates path: the rate setpoints already sent, through a replica of the autopilot's rate
+  loop (PX4's default gains; it is wrong where the autopilot's gains differ) and the lag.
+
+Where it stops working: a delay that changes faster than it is measured, a vehicle far from
+the model (the ``mismatch`` scenario), and delays long against the attitude dynamics
+(beyond ~50 ms the open-loop prediction drifts: ``max_horizon_s`` caps it).
+"""
+from __future__ import annotations
+
+import copy
+import math
+from collections import deque
+
+from flight_common.px4_loops import Px4Gains, RateLoop
+from flight_common.types import VehicleState
+
+from .params import VehicleModel
+
+
+def delay_setting(value) -> float | None:
+    """``auto`` → None (use the measured or known delay), ``off`` → 0.0, seconds → seconds."""
+    if value == "auto":
+        return None
+    if value == "off":
+        return 0.0
+    if isinstance(value, str) or not math.isfinite(value) or value < 0.0:
+        raise ValueError(f"delay_compensation must be auto, off or seconds ≥ 0, got {value!r}")
+    return float(value)
+
+
+class DelayPredictor:
+    def __init__(self, model: VehicleModel, output: str = "torque", gains: Px4Gains | None = None,
+                 step_s: float = 0.001, max_horizon_s: float = 0.1):
+        self.m = model
+        self.output = output
+        self.step_s = step_s
+        self.max_horizon_s = max_horizon_s
+        self.rate_loop = RateLoop(gains or Px4Gains(), model) if output == "rates" else None
+        self.reset()
+
+    def reset(self) -> None:
+        self.schedule: deque = deque()       # (t_apply, command) not yet in force at self.t
+        self.current: tuple | None = None    # (thrust, a, b, c) in force at self.t
+        self.w = [0.0, 0.0, 0.0, 0.0]        # delivered thrust [N] and torques [N·m] at self.t
+        self.t: float | None = None
+        if self.rate_loop is not None:
+            self.rate_loop.reset()
+
+    def record(self, t_apply: float, thrust_n: float, torque_frd_nm, rates_frd_radps) -> None:
+        """A command sent, to take effect at ``t_apply`` (the clock of the samples)."""
+        u = (thrust_n, *(rates_frd_radps if self.rate_loop is not None else torque_frd_nm))
+        while self.schedule and self.schedule[-1][0] >= t_apply:
+            self.schedule.pop()              # overtaken: the newer one wins at the autopilot
+        self.schedule.append((t_apply, u))
+
+    # ------------------------------------------------------------------ the model
+    def _gain(self, h: float) -> float:
+        tau = getattr(self.m, "motor_time_constant_s", 0.0)
+        return 1.0 if tau <= 0.0 else 1.0 - math.exp(-h / tau)
+
+    def _target(self, u, omega, h: float, loop) -> tuple:
+        """The wrench the vehicle is driven towards under command ``u`` at body rates ``omega``."""
+        if u is None:
+            return (self.w[0], self.w[1], self.w[2], self.w[3])
+        if loop is None:
+            return u
+        tq, _ = loop.torque(u[1:], omega, h)
+        return (u[0], *tq)
+
+    def _advance_to(self, t: float, omega) -> None:
+        """Bring the tracked inputs (command in force, delivered wrench, rate loop) to ``t``."""
+        if self.t is None:
+            self.t = t
+        while self.schedule and self.schedule[0][0] <= t:
+            t_apply, u = self.schedule.popleft()
+            self._lag(self._target(self.current, omega, max(t_apply - self.t, 0.0), self.rate_loop),
+                      t_apply - self.t)
+            self.t, self.current = max(self.t, t_apply), u
+        self._lag(self._target(self.current, omega, max(t - self.t, 0.0), self.rate_loop), t - self.t)
+        self.t = max(self.t, t)
+
+    def _lag(self, target, h: float) -> None:
+        if h <= 0.0:
+            return
+        a = self._gain(h)
+        for i in range(4):
+            self.w[i] += a * (target[i] - self.w[i])
+
+    def predict(self, state: VehicleState, horizon_s: float) -> VehicleState:
+        """``state`` (measured at its time) carried ``horizon_s`` ahead; at 0 it is returned."""
+        self._advance_to(state.time_s, state.omega_frd_radps)
+        h_total = min(max(horizon_s, 0.0), self.max_horizon_s)
+        if h_total <= 0.0:
+            return state
+        m = self.m
+        jx, jy, jz = m.inertia_kgm2
+        g = m.gravity_mps2
+        n = max(1, math.ceil(h_total / self.step_s - 1e-9))
+        h = h_total / n
+        a_lag = self._gain(h)
+        px, py, pz = state.p_ned_m
+        vx, vy, vz = state.v_ned_mps
+        qw, qx, qy, qz = state.q_ned_frd
+        p, q, r = state.omega_frd_radps
+        w = list(self.w)
+        loop = copy.deepcopy(self.rate_loop) if self.rate_loop is not None else None
+        sched = list(self.schedule)
+        u, k = self.current, 0
+        t = state.time_s
+        for _ in range(n):
+            while k < len(sched) and sched[k][0] <= t + 1e-12:
+                u = sched[k][1]
+                k += 1
+            tgt = (w[0], w[1], w[2], w[3]) if u is None else \
+                (u if loop is None else (u[0], *loop.torque(u[1:], (p, q, r), h)[0]))
+            for i in range(4):
+                w[i] += a_lag * (tgt[i] - w[i])
+            T, tx, ty, tz = w
+            # rotation: Euler's equations, body FRD
+            dp = (tx - (jz - jy) * q * r) / jx
+            dq = (ty - (jx - jz) * p * r) / jy
+            dr = (tz - (jy - jx) * p * q) / jz
+            p, q, r = p + h * dp, q + h * dq, r + h * dr
+            # attitude: q̇ = ½ q ⊗ (0, ω)
+            dw = -0.5 * (qx * p + qy * q + qz * r)
+            dx = 0.5 * (qw * p + qy * r - qz * q)
+            dy = 0.5 * (qw * q + qz * p - qx * r)
+            dz = 0.5 * (qw * r + qx * q - qy * p)
+            qw, qx, qy, qz = qw + h * dw, qx + h * dx, qy + h * dy, qz + h * dz
+            nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            qw, qx, qy, qz = qw / nq, qx / nq, qy / nq, qz / nq
+            # translation: thrust along body −z (the third column of R(q)), gravity down
+            a = T / m.mass_kg
+            ax = -a * 2.0 * (qx * qz + qw * qy)
+            ay = -a * 2.0 * (qy * qz - qw * qx)
+            az = g - a * (1.0 - 2.0 * (qx * qx + qy * qy))
+            vx, vy, vz = vx + h * ax, vy + h * ay, vz + h * az
+            px, py, pz = px + h * vx, py + h * vy, pz + h * vz
+            if pz >= 0.0 and vz > 0.0:       # on the ground (NED z = 0): it does not sink
+                pz, vz = 0.0, 0.0
+            t += h
+        return VehicleState(state.time_s + h_total, (px, py, pz), (vx, vy, vz), (qw, qx, qy, qz),
+                            (p, q, r))
