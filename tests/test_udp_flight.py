@@ -1,5 +1,6 @@
 """The controller and the SITL as separate processes over real UDP (issue 3 §5)."""
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -175,11 +176,16 @@ def test_unanswered_commands_are_retried_then_fail_clearly(tmp_path):
     key = tmp_path / "key"
     key.write_text("ab" * 32)
     with Sitl(tmp_path, "--signing-key", str(key), lockstep=True) as sitl:
-        r = gvac("offboard", "--connect", f"udpin:127.0.0.1:{sitl.port}", "--out", str(tmp_path / "o"), timeout=60)
+        r = gvac("offboard", "--connect", f"udpin:127.0.0.1:{sitl.port}", "--out", str(tmp_path / "o"),
+                 "--command-deadline", "2", timeout=60)
         stats = sitl.stop()
     assert r.returncode == 1
-    assert "stream LOCAL_POSITION_NED: no COMMAND_ACK after 3 tries" in r.stderr
-    assert stats["counters"]["bad_signature"] >= 3 and stats["counters"]["commands"] == 0
+    m = re.search(r"stream LOCAL_POSITION_NED: no COMMAND_ACK within 2 s \((\d+) tries\)", r.stderr)
+    assert m, r.stderr
+    tries = int(m.group(1))
+    assert 6 <= tries <= 8          # one every 0.3 s for 2 s, plus the first
+    # every try reached the SITL and was refused there (TIMESYNC is unsigned too)
+    assert stats["counters"]["bad_signature"] >= tries and stats["counters"]["commands"] == 0
 
 
 def test_a_signed_flight_over_udp(tmp_path):

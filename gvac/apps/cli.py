@@ -35,9 +35,9 @@ def default_controller(args) -> str:
     return args.controller
 
 
-def _positive(name: str, value: float | None) -> None:
+def _positive(name: str, value: float | None, unit: str = "Hz") -> None:
     if value is not None and not value > 0.0:
-        raise ConfigError(f"command line: {name}: must be > 0 Hz, got {value}")
+        raise ConfigError(f"command line: {name}: must be > 0 {unit}, got {value}")
 
 
 def print_summary(metrics: dict, out: Path | None = None) -> None:
@@ -142,9 +142,10 @@ def cmd_offboard(args) -> int:
     vehicle, ctrl, scen = load_setup(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    _positive("--command-deadline", args.command_deadline, "s")
     opts = OffboardOptions(connect=args.connect, output=args.output,
                            signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog",
-                           spin_s=args.spin_ms / 1000.0)
+                           spin_s=args.spin_ms / 1000.0, command_deadline_s=args.command_deadline)
     try:
         node = OffboardNode(vehicle, ctrl, scen, opts, args.control_rate or scen.control_rate_hz)
     except (LinkError, ValueError) as e:
@@ -234,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None, metavar="FILE")
     p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
                    help="busy-wait this long for telemetry before sleeping (gvac fly --lockstep: 2)")
+    p.add_argument("--command-deadline", type=float, default=10.0, metavar="S",
+                   help="resend a command every 0.3 s until its COMMAND_ACK, for at most this long")
     p.add_argument("--out", default="out/offboard")
     p.set_defaults(func=cmd_offboard)
 

@@ -4,7 +4,14 @@ The PX4 offboard sequence: wait for the autopilot's HEARTBEAT; ask for ATTITUDE_
 and LOCAL_POSITION_NED at the control rate (SET_MESSAGE_INTERVAL); answer every telemetry
 sample with a setpoint (idle until armed, so the stream is live before OFFBOARD is asked
 for); switch to OFFBOARD; arm; fly the scenario; land (NAV_LAND) and wait for the
-autopilot's disarm. Every command is checked against its COMMAND_ACK, with retries.
+autopilot's disarm. Every command is checked against its COMMAND_ACK: resent every
+``ack_timeout_s`` until ``command_deadline_s`` (so that a lossy link costs time, not the
+flight: at 20 % loss each way one try fails with p = 0.36, and 30 tries all fail with
+p < 1e-13).
+
+The link's delay is measured (TIMESYNC, ``mavlink_bridge.timesync``) and, with
+``delay_compensation: auto``, the law acts on the state predicted to the time its setpoint
+takes effect (``gvac.law.predictor``).
 
 Time for the law and the scenario comes only from the telemetry stamps. The wall clock is
 used for link supervision alone: ACK timeouts, and stale telemetry, on which the process
@@ -23,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, receive
+from mavlink_bridge.timesync import TimeSync
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, bad_data_kind, encode_rate_setpoint,
     encode_torque_setpoint, is_unknown_id, px4_mode_of)
@@ -30,13 +38,16 @@ from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
 from flight_common.vehicle import VehicleParams
 
 from ..law.params import vehicle_model
+from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
 
 # what this process reads; other telemetry is logged, not decoded
 WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
-                    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                    mavlink.MAVLINK_MSG_ID_TIMESYNC})
+MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
 
@@ -53,8 +64,9 @@ class OffboardOptions:
     connect: str = "udpin:0.0.0.0:14540"
     output: str = "torque"                 # torque | rates
     heartbeat_timeout_s: float = 15.0
-    ack_timeout_s: float = 1.0
-    ack_retries: int = 3
+    ack_timeout_s: float = 0.3             # resend a command not ACKed after this
+    command_deadline_s: float = 10.0       # give up on a command after this
+    timesync_period_s: float = 0.1         # TIMESYNC requests (10 Hz)
     stale_timeout_s: float = 0.5           # no new telemetry for this long: stop
     prestream_s: float = 0.5               # telemetry time of setpoints before OFFBOARD
     land_timeout_s: float = 30.0           # telemetry time to wait for the disarm
@@ -77,6 +89,7 @@ class _Command:
     def __init__(self, command: int, params, name: str):
         self.command, self.params, self.name = command, list(params) + [0.0] * (7 - len(params)), name
         self.sent_at = -math.inf
+        self.first_sent_at = math.inf
         self.tries = 0
 
 
@@ -85,10 +98,21 @@ class OffboardNode:
                  options: OffboardOptions, control_rate_hz: float, log=print):
         self.opt = options
         self.scenario = scenario
+        if control_rate_hz > MAX_CONTROL_RATE_HZ:
+            raise ValueError(f"control rate {control_rate_hz:g} Hz: above {MAX_CONTROL_RATE_HZ:g} Hz "
+                             "the setpoints' millisecond stamps (SET_ATTITUDE_TARGET.time_boot_ms) "
+                             "cannot tell the samples apart")
         self.control_rate_hz = control_rate_hz
+        self.delay_setting = delay_setting(controller.delay_compensation)
+        model = vehicle_model(vehicle)
+        self.predictor = DelayPredictor(model, options.output) if self.delay_setting != 0.0 else None
+        self.sync = TimeSync()
+        self._sync_sent = -math.inf
+        self._compute_s = 0.0                 # mean computing time, sample arrival → setpoint sent
+        self.horizons: list[float] = []       # the delay compensated at each flying step [s]
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
         # before any socket: this also rejects an unknown output
-        self.ctrl = make_controller(controller, vehicle_model(vehicle), options.output)
+        self.ctrl = make_controller(controller, model, options.output)
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)
@@ -118,9 +142,37 @@ class OffboardNode:
     # ---------------------------------------------------------------- link helpers
     def send_command(self, c: _Command) -> None:
         ts, tc = self.target
-        self.conn.mav.command_long_send(ts, tc, c.command, c.tries, *c.params)
+        self.conn.mav.command_long_send(ts, tc, c.command, min(c.tries, 255), *c.params)
         c.sent_at = time.monotonic()
+        if c.tries == 0:
+            c.first_sent_at = c.sent_at
         c.tries += 1
+
+    def timesync_tick(self) -> None:
+        now = time.monotonic()
+        if self.target is not None and now - self._sync_sent >= self.opt.timesync_period_s:
+            self.conn.mav.timesync_send(0, self.sync.request())
+            self._sync_sent = now
+
+    def on_timesync(self, msg) -> None:
+        if self.target is None or (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
+            return
+        if msg.tc1 == 0:               # the autopilot's own request: answered as PX4 answers
+            self.conn.mav.timesync_send(time.monotonic_ns(), msg.ts1)
+        else:
+            self.sync.reply(msg.tc1, msg.ts1)
+
+    def horizon_s(self, stamp_s: float, arrived_ns: int) -> float:
+        """The delay to compensate for the sample stamped ``stamp_s``: the configured value, or
+        (auto) its age on arrival + computing + the mean up leg, once measured; 0 before that
+        and when the autopilot's clock is not real time (lockstep)."""
+        age = self.sync.age_s(stamp_s, arrived_ns)
+        if self.delay_setting is not None:
+            return self.delay_setting
+        up = self.sync.up_leg_s()
+        if age is None or up is None:
+            return 0.0
+        return max(0.0, age + self._compute_s + up)
 
     def wait_heartbeat(self) -> None:
         deadline = time.monotonic() + self.opt.heartbeat_timeout_s
@@ -168,12 +220,15 @@ class OffboardNode:
         wall = math.nan
         while True:
             self.heartbeat.tick()
+            self.timesync_tick()
             # the command in flight: send, resend, or give up
             if cmd is None and pending:
                 cmd = pending.pop(0)
-            if cmd is not None and time.monotonic() - cmd.sent_at > self.opt.ack_timeout_s:
-                if cmd.tries >= self.opt.ack_retries:
-                    raise OffboardError(f"{cmd.name}: no COMMAND_ACK after {cmd.tries} tries")
+            now = time.monotonic()
+            if cmd is not None and now - cmd.sent_at > self.opt.ack_timeout_s:
+                if now - cmd.first_sent_at > self.opt.command_deadline_s:
+                    raise OffboardError(f"{cmd.name}: no COMMAND_ACK within "
+                                        f"{self.opt.command_deadline_s:g} s ({cmd.tries} tries)")
                 self.send_command(cmd)
             msg = self._recv(0.05)
             # stale: no new state for the timeout, whatever else still arrives (heartbeats)
@@ -201,6 +256,9 @@ class OffboardNode:
                 elif done.command == mavlink.MAV_CMD_NAV_LAND:
                     phase = "landing"
                 continue
+            if kind == "TIMESYNC":
+                self.on_timesync(msg)
+                continue
             if kind == "STATUSTEXT":
                 self.last_text = msg.text
                 self.say(f"[offboard] autopilot says: {msg.text}")
@@ -226,10 +284,14 @@ class OffboardNode:
                     self.telemetry.heard()
                 continue
             self.telemetry.heard()
+            arrived_ns = time.monotonic_ns()
+            horizon = self.horizon_s(state.time_s, arrived_ns)
             # one telemetry sample → one setpoint
             if phase == "flying" and t_start is None:
                 t_start = state.time_s
                 self.ctrl.reset()
+                if self.predictor is not None:
+                    self.predictor.reset()
                 wall0 = time.perf_counter()
                 self.say(f"[offboard] flying the scenario from t={t_start:.3f} s")
             if phase in ("flying", "land-requested"):
@@ -242,9 +304,16 @@ class OffboardNode:
                 ref = reference_at(scen.reference, min(t, scen.duration_s))
                 shifted = VehicleState(t, state.p_ned_m, state.v_ned_mps, state.q_ned_frd,
                                        state.omega_frd_radps)
-                c, status = self.ctrl.update(shifted, ref)
+                if self.predictor is None or horizon <= 0.0:
+                    c, status = self.ctrl.update(shifted, ref)
+                else:
+                    ahead = self.predictor.predict(shifted, horizon)
+                    c, status = self.ctrl.update(ahead, reference_at(scen.reference, min(t + horizon, scen.duration_s)))
+                    self.predictor.record(t + horizon, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
                 self.send_setpoint(state.time_s, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
+                self._compute_s += 0.05 * ((time.monotonic_ns() - arrived_ns) * 1e-9 - self._compute_s)
                 if phase == "flying":
+                    self.horizons.append(horizon)
                     self.rows.append(log_row(t, ref, shifted, c, status))
             else:
                 self.send_setpoint(state.time_s, *self._idle())
@@ -260,7 +329,15 @@ class OffboardNode:
         self.say("[offboard] landed and disarmed")
         log = np.asarray(self.rows, dtype=float)
         metrics = compute_metrics(log, duration_s=scen.duration_s, settle_after_s=scen.settle_after_s)
+        h = sorted(self.horizons)
+        link = {"timesync": self.sync.stats(), "compute_ms_mean": 1e3 * self._compute_s,
+                "delay_compensation": {
+                    "setting": "auto" if self.delay_setting is None else self.delay_setting,
+                    "horizon_ms_p50": 1e3 * h[len(h) // 2] if h else None,
+                    "horizon_ms_p90": 1e3 * h[int(0.9 * len(h))] if h else None,
+                    "horizon_ms_mean": 1e3 * sum(h) / len(h) if h else None}}
         return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall, "rx": dict(self.rx),
+                                    "link": link,
                                     "settle_after_s": scen.settle_after_s,
                                     "control_rate_hz": self.control_rate_hz, **metrics})
 
