@@ -21,6 +21,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def gvac(*args, timeout=300):
+    """``python -m gvac ARGS`` in the checkout, output captured."""
+    return subprocess.run([sys.executable, "-m", "gvac", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
 class Sitl:
     """``gvac sitl`` in its own process; ``port`` is where it sends the offboard link,
     ``gcs_port`` the ground-station link."""

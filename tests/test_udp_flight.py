@@ -12,16 +12,11 @@ import pytest
 from gvac.apps import config
 from gvac.apps.metrics import LOG_COLUMNS, read_log_csv
 from gvac.apps.sim import simulate
-from sitl_helpers import ROOT, Sitl, fresh, listen, mavutil, wait_msg
+from sitl_helpers import ROOT, Sitl, fresh, gvac, listen, mavutil, wait_msg
 
 m = mavutil.mavlink
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 ANGLES = ("roll", "pitch", "yaw")
-
-
-def gvac(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "gvac", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=timeout)
 
 
 def max_err(log, c, t0):

@@ -82,8 +82,8 @@ class DelayPredictor:
 
     def _advance_to(self, t: float, omega) -> None:
         """Bring the tracked inputs (command in force, delivered wrench, rate loop) to ``t``."""
-        if self.t is None:
-            self.t = t
+        if self.t is None:            # from the first command on, or from now
+            self.t = min(t, self.schedule[0][0]) if self.schedule else t
         while self.schedule and self.schedule[0][0] <= t:
             t_apply, u = self.schedule.popleft()
             self._lag(self._target(self.current, omega, max(t_apply - self.t, 0.0), self.rate_loop),
@@ -110,7 +110,11 @@ class DelayPredictor:
         g = m.gravity_mps2
         n = max(1, math.ceil(h_total / self.step_s - 1e-9))
         h = h_total / n
+        # over a step the delivered wrench moves from w towards its target; its mean over the
+        # step (not its end value) drives the body: exact for the first-order lag
         a_lag = self._gain(h)
+        tau = getattr(m, "motor_time_constant_s", 0.0)
+        c_mean = 0.0 if tau <= 0.0 else tau / h * a_lag
         px, py, pz = state.p_ned_m
         vx, vy, vz = state.v_ned_mps
         qw, qx, qy, qz = state.q_ned_frd
@@ -126,9 +130,9 @@ class DelayPredictor:
                 k += 1
             tgt = (w[0], w[1], w[2], w[3]) if u is None else \
                 (u if loop is None else (u[0], *loop.torque(u[1:], (p, q, r), h)[0]))
+            T, tx, ty, tz = (tgt[i] - c_mean * (tgt[i] - w[i]) for i in range(4))
             for i in range(4):
                 w[i] += a_lag * (tgt[i] - w[i])
-            T, tx, ty, tz = w
             # rotation: Euler's equations, body FRD
             dp = (tx - (jz - jy) * q * r) / jx
             dq = (ty - (jx - jz) * p * r) / jy
@@ -147,8 +151,8 @@ class DelayPredictor:
             ax = -a * 2.0 * (qx * qz + qw * qy)
             ay = -a * 2.0 * (qy * qz - qw * qx)
             az = g - a * (1.0 - 2.0 * (qx * qx + qy * qy))
+            px, py, pz = px + h * (vx + 0.5 * h * ax), py + h * (vy + 0.5 * h * ay), pz + h * (vz + 0.5 * h * az)
             vx, vy, vz = vx + h * ax, vy + h * ay, vz + h * az
-            px, py, pz = px + h * vx, py + h * vy, pz + h * vz
             if pz >= 0.0 and vz > 0.0:       # on the ground (NED z = 0): it does not sink
                 pz, vz = 0.0, 0.0
             t += h

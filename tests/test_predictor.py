@@ -1,0 +1,130 @@
+"""Delay compensation: the predictor against closed forms and against the plant, and the
+compensated law on the ``latency`` scenario."""
+import dataclasses
+import math
+
+import pytest
+
+from flight_common import frames
+from flight_common.types import VehicleState
+from flight_common.vehicle import VehicleParams
+from gvac.apps import config
+from gvac.apps.sim import simulate
+from gvac.law.params import vehicle_model
+from gvac.law.predictor import DelayPredictor, delay_setting
+from sitl_plant.plant import Plant
+
+NO_DRAG = dict(drag_linear_nspm=(0.0, 0.0, 0.0), drag_quadratic_ns2pm2=(0.0, 0.0, 0.0),
+               drag_angular_nmspr=(0.0, 0.0, 0.0))
+
+
+def airborne(t=0.0, v=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)):
+    return VehicleState(t, (0.0, 0.0, -2.0), v, q, w)
+
+
+def test_settings():
+    assert delay_setting("auto") is None and delay_setting("off") == 0.0 and delay_setting(0.01) == 0.01
+    for bad in ("soon", -1.0, math.nan):
+        with pytest.raises(ValueError):
+            delay_setting(bad)
+
+
+def test_zero_horizon_is_the_measured_state():
+    p = DelayPredictor(vehicle_model(VehicleParams()))
+    s = airborne(v=(1.0, 2.0, 3.0))
+    assert p.predict(s, 0.0) is s
+
+
+def test_free_fall_and_constant_rate_closed_forms():
+    """No command yet (no thrust): z(h) = z0 + v0 h + g h²/2 (each step integrates a constant
+    acceleration exactly). A constant yaw rate r turns the vehicle by r·h; each
+    normalised Euler step turns it by 2·atan(r·h/(2n)), short of r·h/n by (r·h/n)³/12."""
+    m = vehicle_model(VehicleParams(motor_time_constant_s=1e-9))
+    p = DelayPredictor(m, step_s=0.001)
+    h, n = 0.05, 50
+    s = p.predict(airborne(v=(0.0, 0.0, 0.5), w=(0.0, 0.0, 0.8)), h)
+    drop = 0.5 * h + 0.5 * m.gravity_mps2 * h * h
+    assert s.p_ned_m[2] - (-2.0) == pytest.approx(drop, abs=1e-12)
+    assert s.v_ned_mps[2] == pytest.approx(0.5 + m.gravity_mps2 * h, abs=1e-12)
+    assert frames.quat_to_euler(s.q_ned_frd)[2] == pytest.approx(0.8 * h, abs=1.01 * n * (0.8 * h / n) ** 3 / 12)
+    assert s.time_s == pytest.approx(h)
+
+
+def test_motor_lag_closed_form():
+    """Hover thrust commanded from zero delivered thrust, lag τ: the delivered thrust is
+    T(1 − e^(−t/τ)), so v_z(h) = g h − (T/m)(h − τ(1 − e^(−h/τ)))."""
+    v = VehicleParams(motor_time_constant_s=0.02)
+    m = vehicle_model(v)
+    p = DelayPredictor(m, step_s=0.0001)
+    T = 20.0
+    p.record(0.0, T, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    h, tau = 0.03, 0.02
+    s = p.predict(airborne(), h)
+    vz = m.gravity_mps2 * h - T / m.mass_kg * (h - tau * (1.0 - math.exp(-h / tau)))
+    assert s.v_ned_mps[2] == pytest.approx(vz, rel=2e-3)
+
+
+def test_prediction_equals_the_plant_without_drag():
+    """Two independent integrations of the same vehicle: the predictor (Euler, 0.1 ms) and the
+    SITL plant (RK4 with motors and mixer, 1 ms), drag off, the same torque commands taking
+    effect at their times, 20 ms ahead from a rolling, yawing, climbing state."""
+    vp = VehicleParams(**NO_DRAG)
+    plant = Plant(vp, dt=0.001)
+    x = list(plant.x)
+    x[2], x[5] = -2.0, -0.3
+    x[10], x[11], x[12] = 0.4, -0.2, 0.6
+    plant.x = type(plant.x)(x) if not isinstance(plant.x, list) else x
+    plant.landed = False
+    cmds = [(0.0, 19.0, (0.05, -0.03, 0.02)), (0.008, 18.0, (-0.04, 0.06, -0.01)),
+            (0.016, 17.5, (0.02, 0.02, 0.03))]
+    pred = DelayPredictor(vehicle_model(vp), step_s=0.0001)
+    # the plant has already been driven by the first command for 4 ms before the sample
+    plant.command_wrench(cmds[0][1], cmds[0][2])
+    pred.record(0.0, cmds[0][1], cmds[0][2], (0, 0, 0))
+    for _ in range(4):
+        plant.step()
+    s0 = plant.true_state()
+    for t_apply, T, tq in cmds[1:]:
+        pred.record(s0.time_s + t_apply, T, tq, (0, 0, 0))
+    # the predictor tracked the lag from -4 ms to the sample; the plant's motors did it too
+    got = pred.predict(s0, 0.020)
+    for k in range(20):
+        for t_apply, T, tq in cmds[1:]:
+            if k == round(t_apply / 0.001):
+                plant.command_wrench(T, tq)
+        plant.step()
+    want = plant.true_state()
+    assert got.time_s == pytest.approx(want.time_s, abs=1e-9)
+    # the predictor's first-order rotation steps (0.1 ms) against RK4: O(h·ω·ω̇·t) ≈ 1e-7 on
+    # the rates and attitude, through thrust direction ≈ 1e-6 m/s on the velocity
+    assert max(abs(a - b) for a, b in zip(got.p_ned_m, want.p_ned_m)) < 1e-6
+    assert max(abs(a - b) for a, b in zip(got.v_ned_mps, want.v_ned_mps)) < 1e-5
+    assert max(abs(a - b) for a, b in zip(got.omega_frd_radps, want.omega_frd_radps)) < 1e-5
+    ea, eb = frames.quat_to_euler(got.q_ned_frd), frames.quat_to_euler(want.q_ned_frd)
+    assert max(abs(a - b) for a, b in zip(ea, eb)) < 1e-6
+
+
+def test_an_overtaken_command_is_forgotten():
+    p = DelayPredictor(vehicle_model(VehicleParams()))
+    p.record(0.010, 10.0, (0, 0, 0), (0, 0, 0))
+    p.record(0.008, 12.0, (0, 0, 0), (0, 0, 0))     # newer, earlier: the autopilot applies it
+    assert [t for t, _ in p.schedule] == [0.008]
+
+
+def _yaw_rmse(vehicle, ctrl, scenario, comp):
+    r = simulate(vehicle, dataclasses.replace(ctrl, delay_compensation=comp), config.load("scenario", scenario))
+    return r.metrics["channels"]["yaw"]["rmse_after_settle"], r.metrics
+
+
+@pytest.mark.slow
+def test_latency_compensated_tracks_as_without_latency(vehicle, tuned):
+    """10 ms from sample to actuation, known in process: with compensation (the default)
+    tuned's yaw RMSE after 10 s is within 2× its RMSE without any latency; without
+    compensation it is more than 20× worse (the high gains meet an error that has moved)."""
+    paper, _ = _yaw_rmse(vehicle, tuned, "paper", "auto")
+    comp, met = _yaw_rmse(vehicle, tuned, "latency", "auto")
+    off, _ = _yaw_rmse(vehicle, tuned, "latency", "off")
+    print(f"yaw RMSE t>=10 s: paper {paper:.3e}, latency compensated {comp:.3e}, off {off:.3e}")
+    assert met["delay_compensation"] == {"setting": "auto", "horizon_s": 0.010}
+    assert comp <= 2.0 * paper
+    assert off >= 20.0 * paper
