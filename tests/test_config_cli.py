@@ -31,6 +31,9 @@ def test_every_preset_loads(kind):
     ("controller", {"roll": {"gain": {"type": "VII"}}}, r"roll\.gain_v1: type must be one of"),
     ("controller", {"defaults": {"l1": -0.1}}, r"altitude\.l1: must be > 0.0"),
     ("controller", {"yaw": {"saturation_compensation": "yes"}}, r"yaw\.saturation_compensation: expected true or false"),
+    ("controller", {"delay_compensation": "soon"}, r"delay_compensation: expected a number or one of auto, off, got 'soon'"),
+    ("controller", {"delay_compensation": -0.01}, r"delay_compensation: must be >= 0.0 s"),
+    ("controller", {"kind": "pid", "delay_compensation": 2.0}, r"delay_compensation: must be <= 1.0 s"),
 ])
 def test_bad_config_names_file_key_and_reason(tmp_path, kind, data, match):
     import yaml
@@ -38,6 +41,16 @@ def test_bad_config_names_file_key_and_reason(tmp_path, kind, data, match):
     f.write_text(yaml.safe_dump(data))
     with pytest.raises(config.ConfigError, match=match):
         config.load(kind, f)
+
+
+def test_delay_compensation_values(tmp_path):
+    """auto (default), off (also YAML's unquoted off, which reads as false), or seconds."""
+    assert config.build("controller", {}).delay_compensation == "auto"
+    f = tmp_path / "c.yaml"
+    f.write_text("extends: tuned\ndelay_compensation: off\n")
+    assert config.load("controller", f).delay_compensation == "off"
+    f.write_text("kind: geometric\ndelay_compensation: 0.012\n")
+    assert config.load("controller", f).delay_compensation == 0.012
 
 
 def test_channel_overrides_merge_over_defaults():

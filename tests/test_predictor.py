@@ -128,3 +128,57 @@ def test_latency_compensated_tracks_as_without_latency(vehicle, tuned):
     assert met["delay_compensation"] == {"setting": "auto", "horizon_s": 0.010}
     assert comp <= 2.0 * paper
     assert off >= 20.0 * paper
+
+
+def test_rates_path_prediction_equals_the_plant_under_the_px4_rate_loop():
+    """The rates path: the predictor's inline rate PID against the SITL's own RateLoop driving
+    the plant at 1 kHz (the same gains, so the two differ by integration only, and by the
+    predictor holding the rate integrator over the 16 ms horizon: I·e·h ≈ 0.2·0.5·0.016)."""
+    from flight_common.px4_loops import Px4Gains, RateLoop
+    vp = VehicleParams(**NO_DRAG)
+    plant = Plant(vp, dt=0.001)
+    plant.x[2], plant.x[5] = -2.0, -0.2
+    plant.landed = False
+    loop = RateLoop(Px4Gains(), vp)
+    pred = DelayPredictor(vehicle_model(vp), "rates", step_s=0.001)
+    cmds = [(0.0, 18.0, (1.5, -1.0, 0.8)), (0.008, 17.6, (-1.0, 1.5, 0.4))]
+    current = cmds[0]
+    pred.record(0.0, cmds[0][1], (0, 0, 0), cmds[0][2])
+    for _ in range(4):                       # 4 ms of flight before the sample
+        tq, _ = loop.torque(current[2], plant.x[10:13], 0.001)
+        plant.command_wrench(current[1], tq)
+        plant.step()
+    s0 = plant.true_state()
+    pred.record(s0.time_s + cmds[1][0], cmds[1][1], (0, 0, 0), cmds[1][2])
+    got = pred.predict(s0, 0.016)
+    for k in range(16):
+        if k == 8:
+            current = cmds[1]
+        tq, _ = loop.torque(current[2], plant.x[10:13], 0.001)
+        plant.command_wrench(current[1], tq)
+        plant.step()
+    want = plant.true_state()
+    dw = max(abs(a - b) for a, b in zip(got.omega_frd_radps, want.omega_frd_radps))
+    ea, eb = frames.quat_to_euler(got.q_ned_frd), frames.quat_to_euler(want.q_ned_frd)
+    # the rates move over the horizon; the two paths agree to a few percent of that (the
+    # mixer does not saturate here: the predictor does not model its cuts)
+    moved = max(abs(a - b) for a, b in zip(want.omega_frd_radps, s0.omega_frd_radps))
+    print(f"rates moved {moved:.4f} rad/s, paths differ by {dw:.2e}")
+    assert moved > 0.05 and not plant.output.mixer_saturated
+    assert dw < 0.02 * moved
+    assert max(abs(a - b) for a, b in zip(ea, eb)) < 1e-3
+    assert abs(got.v_ned_mps[2] - want.v_ned_mps[2]) < 1e-3
+
+
+@pytest.mark.slow
+def test_latency_compensated_on_the_rates_path(vehicle):
+    """The same on the rates path (thrust and body rates through the PX4 rate loop):
+    compensated, roll and yaw RMSE within 1.2× of `paper`'s; off, the altitude is lost."""
+    ctrl = config.load("controller", "tuned-rates")
+    scen = {k: config.load("scenario", k) for k in ("paper", "latency")}
+    runs = {(s, c): simulate(vehicle, dataclasses.replace(ctrl, delay_compensation=c), scen[s],
+                             output="rates").metrics["channels"]
+            for s, c in (("paper", "auto"), ("latency", "auto"), ("latency", "off"))}
+    for ch in ("roll", "yaw"):
+        assert runs["latency", "auto"][ch]["rmse_after_settle"] <= 1.2 * runs["paper", "auto"][ch]["rmse_after_settle"]
+    assert runs["latency", "off"]["z"]["rmse_after_settle"] >= 10 * runs["paper", "auto"]["z"]["rmse_after_settle"]

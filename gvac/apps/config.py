@@ -220,6 +220,8 @@ def _number(value, md, source, path, integer=False):
 def _value(tp, value, md, source, path):
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType) and set(typing.get_args(tp)) == {float, str}:
+        if value is False and "off" in md.get("choices", ()):
+            return "off"           # YAML 1.1 reads an unquoted off as false
         if isinstance(value, str):
             if value not in md.get("choices", ()):
                 _fail(source, path, f"expected a number or one of {', '.join(md['choices'])}, got {value!r}")

@@ -137,4 +137,19 @@ def fly(args) -> int:
     print(f"transport: {t['mode']}, {t['cycles']} cycles, {t['late_or_missing_setpoints']} late or missing, "
           f"latency p50 {t['latency_ms_p50']:.3f} ms, p99 {t['latency_ms_p99']:.3f} ms, "
           f"{t['real_time_factor']:.1f}× real time")
+    sp = t["setpoints"]
+    print(f"setpoints: {sp['setpoints_applied']} applied, {sp['reordered']} not applied (a newer one had "
+          f"arrived), {sp['duplicate']} duplicates, {sp['from_future']} stamped in the future")
+    link = metrics.get("link", {})
+    dc = link.get("delay_compensation", {})
+    if dc.get("horizon_ms_mean") is not None:
+        print(f"delay compensated ({dc['setting']}): mean {dc['horizon_ms_mean']:.2f} ms, "
+              f"p90 {dc['horizon_ms_p90']:.2f} ms")
+    if proxy is not None:
+        imp = t["impairment"]
+        for d in ("down", "up"):
+            c = imp[d]
+            mean = "—" if c["delay_ms_mean"] is None else f"{c['delay_ms_mean']:.2f} ms"
+            print(f"impairment {d:4s}: {c['received']} datagrams, {c['dropped']} dropped, "
+                  f"{c['duplicated']} duplicated, {c['reordered']} held back; mean delay {mean}")
     return 0

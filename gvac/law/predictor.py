@@ -12,7 +12,8 @@ terms) from the measured state over D, with the inputs the vehicle will have rec
   motors' first-order lag (``VehicleModel.motor_time_constant_s``), which is tracked from
   one sample to the next;
 - rates path: the rate setpoints already sent, through a replica of the autopilot's rate
-  loop (PX4's default gains; it is wrong where the autopilot's gains differ) and the lag.
+  loop (PX4's default gains; it is wrong where the autopilot's gains differ; its integrator
+  is tracked from sample to sample) and the lag.
 
 Where it stops working: a delay that changes faster than it is measured, a vehicle far from
 the model (the ``mismatch`` scenario), and delays long against the attitude dynamics
@@ -20,7 +21,6 @@ the model (the ``mismatch`` scenario), and delays long against the attitude dyna
 """
 from __future__ import annotations
 
-import copy
 import math
 from collections import deque
 
@@ -120,7 +120,13 @@ class DelayPredictor:
         qw, qx, qy, qz = state.q_ned_frd
         p, q, r = state.omega_frd_radps
         w = list(self.w)
-        loop = copy.deepcopy(self.rate_loop) if self.rate_loop is not None else None
+        loop = self.rate_loop
+        if loop is not None:     # the rate PID inline (as RateController.update), on a copy
+            pg = loop.g
+            kp, ki, kd, ilim = pg.rate_p, pg.rate_i, pg.rate_d, pg.rate_int_lim
+            rmax, tmax = pg.rate_max_radps, loop.torque_max
+            integ = list(loop.pid.integral)
+            prev = loop.pid.prev_rate or state.omega_frd_radps
         sched = list(self.schedule)
         u, k = self.current, 0
         t = state.time_s
@@ -128,8 +134,22 @@ class DelayPredictor:
             while k < len(sched) and sched[k][0] <= t + 1e-12:
                 u = sched[k][1]
                 k += 1
-            tgt = (w[0], w[1], w[2], w[3]) if u is None else \
-                (u if loop is None else (u[0], *loop.torque(u[1:], (p, q, r), h)[0]))
+            if u is None:
+                tgt = (w[0], w[1], w[2], w[3])
+            elif loop is None:
+                tgt = u
+            else:
+                om = (p, q, r)
+                tq = [0.0, 0.0, 0.0]
+                for i in range(3):
+                    e = min(max(u[1 + i], -rmax[i]), rmax[i]) - om[i]
+                    v = kp[i] * e + integ[i] - kd[i] * (om[i] - prev[i]) / h
+                    sat = min(max(v, -1.0), 1.0)
+                    if sat == v or (v > 1.0) != (e > 0.0):
+                        integ[i] = min(max(integ[i] + ki[i] * e * h, -ilim[i]), ilim[i])
+                    tq[i] = tmax[i] * sat
+                prev = om
+                tgt = (u[0], tq[0], tq[1], tq[2])
             T, tx, ty, tz = (tgt[i] - c_mean * (tgt[i] - w[i]) for i in range(4))
             for i in range(4):
                 w[i] += a_lag * (tgt[i] - w[i])
