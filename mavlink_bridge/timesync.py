@@ -27,6 +27,7 @@ from collections import deque
 
 DRIFT_MAX = 0.05          # |d offset / d t| above this: the clocks do not run at one rate
 MIN_EXCHANGES = 5
+STEP_SLACK_NS = 2_000_000     # the autopilot's stamps are whole physics steps (1 ms) on each side
 
 
 def _quantile(xs: list[float], q: float) -> float:
@@ -38,9 +39,11 @@ class TimeSync:
     def __init__(self, window: int = 50, clock=time.monotonic_ns, pending_kept: int = 64):
         self.clock = clock
         self.exchanges: deque = deque(maxlen=window)     # (local ns at reply, rtt ns, offset ns)
+        self.history: deque = deque(maxlen=window)       # (local ns, offset ns), kept across steps
         self.pending: deque = deque(maxlen=pending_kept)  # ts1 of requests not answered yet
         self.ages: deque = deque(maxlen=window * 5)       # recent sample ages [s]
         self.foreign = 0                                  # answers to no request of ours
+        self.clock_steps = 0                              # times the autopilot's clock jumped
         self.requests = 0
         self.replies = 0
 
@@ -63,7 +66,17 @@ class TimeSync:
         if rtt < 0:
             self.foreign += 1
             return False
-        self.exchanges.append((now, rtt, tc1 - (ts1 + now) // 2))
+        offset = tc1 - (ts1 + now) // 2
+        best = min(self.exchanges, key=lambda e: e[1]) if self.exchanges else None
+        # each exchange puts the true offset within ±rtt/2 of its own; two that cannot both
+        # hold mean the autopilot's clock stepped (a real-time SITL that fell behind and
+        # skipped, an autopilot that set its time): start the window afresh
+        if best is not None and abs(offset - best[2]) > (rtt + best[1]) // 2 + STEP_SLACK_NS:
+            self.exchanges.clear()
+            self.ages.clear()
+            self.clock_steps += 1
+        self.exchanges.append((now, rtt, offset))
+        self.history.append((now, offset))
         self.replies += 1
         return True
 
@@ -80,9 +93,9 @@ class TimeSync:
 
     @property
     def realtime(self) -> bool:
-        if len(self.exchanges) < 2:
+        if len(self.history) < 2:
             return True
-        (t0, _, o0), (t1, _, o1) = self.exchanges[0], self.exchanges[-1]
+        (t0, o0), (t1, o1) = self.history[0], self.history[-1]
         return t1 == t0 or abs((o1 - o0) / (t1 - t0)) <= DRIFT_MAX
 
     def rtt_s(self) -> list[float]:
@@ -114,6 +127,7 @@ class TimeSync:
             return 1e3 * _quantile(xs, p) if xs else None
         return {
             "requests": self.requests, "replies": self.replies, "foreign": self.foreign,
+            "clock_steps": self.clock_steps,
             "realtime_clock": self.realtime, "offset_s": None if off is None else off * 1e-9,
             "rtt_ms": {"min": q(rtt, 0.0), "p50": q(rtt, 0.5), "p90": q(rtt, 0.9), "max": q(rtt, 1.0),
                        "mean": 1e3 * sum(rtt) / len(rtt) if rtt else None},

@@ -76,3 +76,20 @@ def test_answers_to_no_request_are_counted_not_used():
     ts1 = ts.request()
     assert ts.reply(7 * MS, ts1) and not ts.reply(7 * MS, ts1)      # the same answer twice
     assert ts.foreign == 2 and ts.replies == 1
+
+
+def test_a_clock_step_restarts_the_window():
+    """The autopilot's clock slips 180 ms back (a real-time SITL that fell behind): the next
+    exchange cannot agree with the old offset within its round trip, so the estimate follows
+    at once instead of waiting for the old shortest exchange to leave the window."""
+    clock = Clock()
+    ts = TimeSync(clock=clock)
+    for _ in range(20):
+        exchange(ts, clock, 0, 2 * MS, 2 * MS)
+        clock.ns += 100 * MS
+    assert ts.offset_ns() == 0
+    exchange(ts, clock, -180 * MS, 5 * MS, 3 * MS)
+    assert ts.clock_steps == 1
+    assert ts.offset_ns() == pytest.approx(-180 * MS + MS, abs=1)
+    exchange(ts, clock, -180 * MS, 9 * MS, 1 * MS)       # a slow one after it: no step
+    assert ts.clock_steps == 1
