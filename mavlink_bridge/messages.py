@@ -84,17 +84,20 @@ def encode_state(mav: "mavlink.MAVLink", s: VehicleState) -> list:
 
 class StateAssembler:
     """Builds a VehicleState on each new ATTITUDE_QUATERNION, with the newest
-    LOCAL_POSITION_NED, stamped with the attitude's time.
+    LOCAL_POSITION_NED, stamped with the attitude's time. A position older than
+    ``max_position_age_ms`` is not paired (InvalidMessage); a sample not newer than the last
+    is not used (time order).
 
     The SITL sends the position of an instant just before its attitude sample, so in
     lockstep both carry the same stamp. ``add`` returns the new state, or None; a sample
     whose stamp was already seen sets ``repeated`` (the lockstep beacon: answer it again).
     """
 
-    def __init__(self):
+    def __init__(self, max_position_age_ms: int = 20):
         self.pos = None
         self.last_stamp_ms: int | None = None
         self.repeated = False
+        self.max_position_age_ms = max_position_age_ms
 
     def add(self, msg) -> VehicleState | None:
         self.repeated = False
@@ -110,6 +113,9 @@ class StateAssembler:
         p = self.pos
         if p is None:
             return None
+        if a.time_boot_ms - p.time_boot_ms > self.max_position_age_ms:
+            raise InvalidMessage(f"LOCAL_POSITION_NED of {p.time_boot_ms} ms is "
+                                 f"{a.time_boot_ms - p.time_boot_ms} ms older than the attitude")
         if self.last_stamp_ms is not None and a.time_boot_ms <= self.last_stamp_ms:
             self.repeated = a.time_boot_ms == self.last_stamp_ms
             return None

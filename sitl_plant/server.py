@@ -32,7 +32,7 @@ from .endpoint import UdpEndpoint
 from .intake import Counters, Intake
 from .onboard import OnboardLoops
 from .plant import Plant
-from .streams import GCS_STREAMS, OFFBOARD_STREAMS, REQUESTABLE, SAMPLE_ID, STREAMABLE, Telemetry
+from .streams import GCS_STREAMS, MAX_SAMPLE_HZ, OFFBOARD_STREAMS, REQUESTABLE, SAMPLE_ID, STREAMABLE, Telemetry
 
 
 @dataclass
@@ -326,6 +326,10 @@ class SitlServer:
         else:
             hz = 1e6 / interval_us
             if hz > self.phys_hz:
+                return mavlink.MAV_RESULT_DENIED
+            if mid == SAMPLE_ID and hz > MAX_SAMPLE_HZ:
+                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Samples above {MAX_SAMPLE_HZ:g} Hz: "
+                                "ms stamps would collide")
                 return mavlink.MAV_RESULT_DENIED
         link.schedule.set_rate(mid, hz, self.plant.steps)
         return mavlink.MAV_RESULT_ACCEPTED

@@ -34,6 +34,7 @@ STATE_MSGS = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0, mavlink.MAVLINK_MSG
 REQUESTABLE = STREAMABLE | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HEARTBEAT,
                             mavlink.MAVLINK_MSG_ID_STATUSTEXT}
 SAMPLE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION   # the lockstep sample
+MAX_SAMPLE_HZ = 1000.0     # samples are stamped in ms (time_boot_ms): faster ones would collide
 NEVER = 1 << 62
 
 

@@ -217,3 +217,16 @@ def test_split_frames_walks_a_datagram_without_decoding():
     setup_signing(signed, bytes(32))
     c = signed.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(signed)
     assert split_frames(c + a) == [(30, c), (0, a)]     # a signed frame is 13 bytes longer
+
+
+def test_a_stale_position_is_not_paired_with_a_fresh_attitude():
+    """Issue 9: the state is built only from fields of one instant (within 20 ms)."""
+    from mavlink_bridge.link import codec
+    from mavlink_bridge.messages import InvalidMessage, StateAssembler
+    mav = codec(1, 1)
+    a = StateAssembler()
+    assert a.add(mav.local_position_ned_encode(1000, 0, 0, -1, 0, 0, 0)) is None
+    assert a.add(mav.attitude_quaternion_encode(1004, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0])).time_s == 1.004
+    with pytest.raises(InvalidMessage, match="21 ms older"):
+        a.add(mav.attitude_quaternion_encode(1021, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0]))
+    assert a.add(mav.attitude_quaternion_encode(1003, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0])) is None  # older

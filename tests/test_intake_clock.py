@@ -112,8 +112,9 @@ def test_lockstep_resumes_after_falling_back_to_real_time():
         while time.monotonic() < end:
             wall0, step0 = pacer.realtime_iteration(wall0, step0)
         assert srv.t > t_stop + 0.05                # real time: ~0.1 s of physics in 0.1 s
-        # a setpoint again: back to lockstep, time stands still at the next sample
-        peer.sendto(setpoint_datagram(mav, srv.time_ms()), sitl_addr)
+        # a setpoint again, answering the latest sample: back to lockstep, time stands still
+        # at the next sample (one stamped after the latest sample would be refused)
+        peer.sendto(setpoint_datagram(mav, srv.samples.last_sample_ms), sitl_addr)
         srv.poll(0.05)
         assert not pacer.degraded
         while pacer.waiting_ms is None:
@@ -157,7 +158,7 @@ def test_offboard_process_counts_frames_it_cannot_decode(tmp_path):
         assert [m.get_type() for m in got] == ["HEARTBEAT"]
         # the unknown id is a frame of an id it does not use: logged, not decoded
         assert node.rx == {"messages": 1, "not_decoded": 1, "malformed": 2, "bad_signature": 0,
-                           "unknown_message": 0}
+                           "unknown_message": 0, "wrong_source": 0, "invalid_telemetry": 0}
         garbage = bytes(range(256))                      # not MAVLink 2 frames: decoded, refused
         s.sendto(garbage, ("127.0.0.1", port))
         s.sendto(hb, ("127.0.0.1", port))

@@ -40,6 +40,7 @@ from flight_common.vehicle import VehicleParams
 from ..law.params import vehicle_model
 from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
+from .guard import SetpointGuard
 from .metrics import compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
 
@@ -133,10 +134,11 @@ class OffboardNode:
         self.autopilot_armed = False
         self.autopilot_mode = (0, 0)
         self.heartbeat = HeartbeatSender(self.conn)
+        self.guard = SetpointGuard(self.limits, say=log)
         # what arrived: decoded messages; frames of ids this process does not use (logged,
         # not decoded); frames that could not be decoded, by kind
         self.rx = {"messages": 0, "not_decoded": 0, "malformed": 0, "bad_signature": 0,
-                   "unknown_message": 0}
+                   "unknown_message": 0, "wrong_source": 0, "invalid_telemetry": 0}
         self.telemetry = LinkMonitor(options.stale_timeout_s)
 
     # ---------------------------------------------------------------- link helpers
@@ -190,6 +192,10 @@ class OffboardNode:
 
     # ---------------------------------------------------------------- setpoints
     def send_setpoint(self, t_stamp: float, thrust_n: float, torque, rates) -> None:
+        safe = self.guard.check(thrust_n, torque, rates)
+        if safe is None:
+            return
+        thrust_n, torque, rates = safe
         if self.opt.output == "torque":
             sp = TorqueSetpoint(t_stamp, thrust_n, torque)
             msg = encode_torque_setpoint(self.conn.mav, sp, self.limits, self.target)
@@ -240,6 +246,9 @@ class OffboardNode:
             if msg is None:
                 continue
             kind = msg.get_type()
+            if kind != "HEARTBEAT" and (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
+                self.rx["wrong_source"] += 1         # another system or component: not ours
+                continue
             if kind == "COMMAND_ACK" and cmd is not None and msg.command == cmd.command:
                 if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
                     continue
@@ -276,7 +285,9 @@ class OffboardNode:
             try:
                 state = self.assembler.add(msg)
             except InvalidMessage as e:
-                self.say(f"[offboard] telemetry dropped: {e}")
+                self.rx["invalid_telemetry"] += 1
+                if self.rx["invalid_telemetry"] <= 5:
+                    self.say(f"[offboard] telemetry dropped: {e}")
                 continue
             if state is None:
                 if self.assembler.repeated and self.last_setpoint is not None:
@@ -337,6 +348,7 @@ class OffboardNode:
                     "horizon_ms_p90": 1e3 * h[int(0.9 * len(h))] if h else None,
                     "horizon_ms_mean": 1e3 * sum(h) / len(h) if h else None}}
         return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall, "rx": dict(self.rx),
+                                    "tx": dict(self.guard.counts),
                                     "link": link,
                                     "settle_after_s": scen.settle_after_s,
                                     "control_rate_hz": self.control_rate_hz, **metrics})
