@@ -114,7 +114,7 @@ def cmd_sitl(args) -> int:
     gcs = None if args.gcs == "off" else _hostport(args.gcs)
     opts = SitlOptions(offboard_remote=_hostport(args.offboard), offboard_local_port=args.offboard_local_port,
                        gcs_remote=gcs, gcs_local_port=args.gcs_local_port, lockstep=args.lockstep,
-                       loss_timeout_s=args.loss_timeout, signing_key=_signing_key(args.signing_key),
+                       loss_timeout_s=args.loss_timeout, failsafe_hold_s=args.failsafe_hold, signing_key=_signing_key(args.signing_key),
                        stats_out=Path(args.stats_out) if args.stats_out else None,
                        max_sim_time_s=args.max_time, verbose=args.verbose,
                        lockstep_spin_s=args.spin_ms / 1000.0)
@@ -145,7 +145,8 @@ def cmd_offboard(args) -> int:
     _positive("--command-deadline", args.command_deadline, "s")
     opts = OffboardOptions(connect=args.connect, output=args.output,
                            signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog",
-                           spin_s=args.spin_ms / 1000.0, command_deadline_s=args.command_deadline)
+                           spin_s=args.spin_ms / 1000.0, command_deadline_s=args.command_deadline,
+                           takeover=not args.no_takeover)
     try:
         node = OffboardNode(vehicle, ctrl, scen, opts, args.control_rate or scen.control_rate_hz)
     except (LinkError, ValueError) as e:
@@ -217,6 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gcs-local-port", type=int, default=18570, metavar="PORT")
     p.add_argument("--loss-timeout", type=float, default=1.0, metavar="S",
                    help="offboard loss timeout (PX4 COM_OF_LOSS_T)")
+    p.add_argument("--failsafe-hold", type=float, default=2.0, metavar="S",
+                   help="after an offboard loss, hold this long before landing")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key file")
     p.add_argument("--stats-out", default=None, metavar="FILE", help="write counters and latencies here on exit")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop at this sim time")
@@ -235,6 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None, metavar="FILE")
     p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
                    help="busy-wait this long for telemetry before sleeping (gvac fly --lockstep: 2)")
+    p.add_argument("--no-takeover", action="store_true",
+                   help="refuse a vehicle found armed in the air (exit 4) instead of taking it over")
     p.add_argument("--command-deadline", type=float, default=10.0, metavar="S",
                    help="resend a command every 0.3 s until its COMMAND_ACK, for at most this long")
     p.add_argument("--out", default="out/offboard")

@@ -21,19 +21,17 @@ from __future__ import annotations
 
 import gc
 import math
-import struct
 import time
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, receive
-from mavlink_bridge.timesync import TimeSync
+from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink
 from mavlink_bridge.messages import (
-    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, bad_data_kind, encode_rate_setpoint,
-    encode_torque_setpoint, is_unknown_id, px4_mode_of)
+    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
+    encode_torque_setpoint, px4_mode_of)
+from flight_common import frames
 from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
 from flight_common.vehicle import VehicleParams
 
@@ -41,13 +39,17 @@ from ..law.params import vehicle_model
 from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
 from .guard import SetpointGuard
+from .inbox import Inbox
+from .linkdelay import LinkDelay
 from .metrics import compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
+from .takeover import EXIT_REFUSED, Found, JoinedReference, decide
 
 # what this process reads; other telemetry is logged, not decoded
 WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                    mavlink.MAVLINK_MSG_ID_TIMESYNC})
+                    mavlink.MAVLINK_MSG_ID_TIMESYNC, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET})
 MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
@@ -68,6 +70,9 @@ class OffboardOptions:
     ack_timeout_s: float = 0.3             # resend a command not ACKed after this
     command_deadline_s: float = 10.0       # give up on a command after this
     timesync_period_s: float = 0.1         # TIMESYNC requests (10 Hz)
+    takeover: bool = True                  # take over a vehicle found flying (gvac.apps.takeover)
+    survey_s: float = 1.0                  # look this long at what is found, at most
+    join_s: float = 3.0                    # take-over: the reference joins the scenario's in this
     stale_timeout_s: float = 0.5           # no new telemetry for this long: stop
     prestream_s: float = 0.5               # telemetry time of setpoints before OFFBOARD
     land_timeout_s: float = 30.0           # telemetry time to wait for the disarm
@@ -107,26 +112,19 @@ class OffboardNode:
         self.delay_setting = delay_setting(controller.delay_compensation)
         model = vehicle_model(vehicle)
         self.predictor = DelayPredictor(model, options.output) if self.delay_setting != 0.0 else None
-        self.sync = TimeSync()
-        self._sync_sent = -math.inf
-        self._compute_s = 0.0                 # mean computing time, sample arrival → setpoint sent
-        self.horizons: list[float] = []       # the delay compensated at each flying step [s]
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
         # before any socket: this also rejects an unknown output
         self.ctrl = make_controller(controller, model, options.output)
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)
-        if options.tlog is not None:
-            # .tlog: both directions, each message behind its 64-bit µs timestamp (as QGC
-            # writes); pymavlink's UDP link does not log what it receives, so ``_recv`` does
-            self.tlog = open(options.tlog, "wb")
-            self.conn.mav.set_send_callback(self._log)
-        else:
-            self.tlog = None
+        self.inbox = Inbox(self.conn, WANTED, options.tlog, options.spin_s)
+        self.rx = self.inbox.rx
+        self._recv = self.inbox.recv
         self.target = None
+        self.found = Found()
+        self.bridge = (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))   # what is sent before the law
         self.assembler = StateAssembler()
-        self._inbox: deque = deque()
         self.rows: list[list[float]] = []
         self.last_setpoint = None
         self.last_text = ""
@@ -134,11 +132,8 @@ class OffboardNode:
         self.autopilot_armed = False
         self.autopilot_mode = (0, 0)
         self.heartbeat = HeartbeatSender(self.conn)
+        self.delay = LinkDelay(self.conn, self.delay_setting, options.timesync_period_s)
         self.guard = SetpointGuard(self.limits, say=log)
-        # what arrived: decoded messages; frames of ids this process does not use (logged,
-        # not decoded); frames that could not be decoded, by kind
-        self.rx = {"messages": 0, "not_decoded": 0, "malformed": 0, "bad_signature": 0,
-                   "unknown_message": 0, "wrong_source": 0, "invalid_telemetry": 0}
         self.telemetry = LinkMonitor(options.stale_timeout_s)
 
     # ---------------------------------------------------------------- link helpers
@@ -150,32 +145,6 @@ class OffboardNode:
             c.first_sent_at = c.sent_at
         c.tries += 1
 
-    def timesync_tick(self) -> None:
-        now = time.monotonic()
-        if self.target is not None and now - self._sync_sent >= self.opt.timesync_period_s:
-            self.conn.mav.timesync_send(0, self.sync.request())
-            self._sync_sent = now
-
-    def on_timesync(self, msg) -> None:
-        if self.target is None or (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
-            return
-        if msg.tc1 == 0:               # the autopilot's own request: answered as PX4 answers
-            self.conn.mav.timesync_send(time.monotonic_ns(), msg.ts1)
-        else:
-            self.sync.reply(msg.tc1, msg.ts1)
-
-    def horizon_s(self, stamp_s: float, arrived_ns: int) -> float:
-        """The delay to compensate for the sample stamped ``stamp_s``: the configured value, or
-        (auto) its age on arrival + computing + the mean up leg, once measured; 0 before that
-        and when the autopilot's clock is not real time (lockstep)."""
-        age = self.sync.age_s(stamp_s, arrived_ns)
-        if self.delay_setting is not None:
-            return self.delay_setting
-        up = self.sync.up_leg_s()
-        if age is None or up is None:
-            return 0.0
-        return max(0.0, age + self._compute_s + up)
-
     def wait_heartbeat(self) -> None:
         deadline = time.monotonic() + self.opt.heartbeat_timeout_s
         while time.monotonic() < deadline:
@@ -183,12 +152,43 @@ class OffboardNode:
             msg = self._recv(0.2)
             if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+                self.found.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.found.mode = px4_mode_of(msg.custom_mode)
                 self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
                          f"({'PX4' if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
                          f"{self.opt.connect}")
                 return
         raise OffboardError(f"no autopilot HEARTBEAT on {self.opt.connect} within "
                             f"{self.opt.heartbeat_timeout_s:.0f} s")
+
+    def survey(self) -> str:
+        """Look at the vehicle before sending anything (``gvac.apps.takeover``): "start" or
+        "takeover"; a refusal raises (exit status 4)."""
+        f = self.found
+        deadline = time.monotonic() + self.opt.survey_s
+        while time.monotonic() < deadline and (f.landed_state is None or f.applied_thrust_n is None):
+            self.heartbeat.tick()
+            msg = self._recv(0.05)
+            if msg is None or (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
+                continue
+            kind = msg.get_type()
+            if kind == "EXTENDED_SYS_STATE":
+                f.landed_state = msg.landed_state
+            elif kind == "ATTITUDE_TARGET" and math.isfinite(msg.thrust):
+                f.applied_thrust_n = min(max(msg.thrust, 0.0), 1.0) * self.limits.thrust_max_n
+            elif kind == "HEARTBEAT":
+                f.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                f.mode = px4_mode_of(msg.custom_mode)
+        action, why = decide(f, self.opt.takeover)
+        if action == "refuse":
+            raise OffboardError(why, code=EXIT_REFUSED)
+        if action == "takeover":
+            thrust = f.applied_thrust_n if f.applied_thrust_n is not None else \
+                self.limits.thrust_max_n * 0.5
+            self.bridge = (thrust, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            self.say(f"[offboard] taking over a vehicle flying in {f.mode_name()}: holding "
+                     f"{thrust:.2f} N level until the law starts")
+        return action
 
     # ---------------------------------------------------------------- setpoints
     def send_setpoint(self, t_stamp: float, thrust_n: float, torque, rates) -> None:
@@ -208,6 +208,7 @@ class OffboardNode:
     # ---------------------------------------------------------------- the flight
     def run(self) -> OffboardResult:
         self.wait_heartbeat()
+        takeover = self.survey() == "takeover"
         # a real-time loop: move what exists now out of the collector's way, collect rarely
         gc.freeze()
         gc.set_threshold(50_000, 50, 100)
@@ -217,6 +218,7 @@ class OffboardNode:
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
         ]
         phase = "streams"
+        ref_at = (lambda t: reference_at(self.scenario.reference, t))
         prestream_from = None
         t_start = None
         t_land = None
@@ -226,7 +228,8 @@ class OffboardNode:
         wall = math.nan
         while True:
             self.heartbeat.tick()
-            self.timesync_tick()
+            if self.target is not None:
+                self.delay.tick()
             # the command in flight: send, resend, or give up
             if cmd is None and pending:
                 cmd = pending.pop(0)
@@ -257,7 +260,9 @@ class OffboardNode:
                     raise OffboardError(f"{cmd.name}: refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
                 self.say(f"[offboard] {cmd.name}: accepted")
                 done, cmd = cmd, None
-                if done.command == mavlink.MAV_CMD_DO_SET_MODE:
+                if done.command == mavlink.MAV_CMD_DO_SET_MODE and takeover:
+                    phase = "flying"                  # armed already: no arming
+                elif done.command == mavlink.MAV_CMD_DO_SET_MODE:
                     pending.append(_Command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
                     phase = "arming"
                 elif done.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -266,7 +271,7 @@ class OffboardNode:
                     phase = "landing"
                 continue
             if kind == "TIMESYNC":
-                self.on_timesync(msg)
+                self.delay.on_timesync(msg)
                 continue
             if kind == "STATUSTEXT":
                 self.last_text = msg.text
@@ -296,11 +301,17 @@ class OffboardNode:
                 continue
             self.telemetry.heard()
             arrived_ns = time.monotonic_ns()
-            horizon = self.horizon_s(state.time_s, arrived_ns)
+            horizon = self.delay.horizon_s(state.time_s, arrived_ns)
             # one telemetry sample → one setpoint
             if phase == "flying" and t_start is None:
                 t_start = state.time_s
                 self.ctrl.reset()
+                if takeover:        # from where the vehicle is: filters at its rates, reference joining
+                    here = VehicleState(0.0, state.p_ned_m, state.v_ned_mps, state.q_ned_frd, state.omega_frd_radps)
+                    if hasattr(self.ctrl, "start_from"):
+                        self.ctrl.start_from(here)
+                    ref_at = JoinedReference(scen.reference, -state.p_ned_m[2],
+                                             frames.quat_to_euler(state.q_ned_frd), self.opt.join_s)
                 if self.predictor is not None:
                     self.predictor.reset()
                 wall0 = time.perf_counter()
@@ -312,23 +323,26 @@ class OffboardNode:
                     pending.append(_Command(mavlink.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
                     phase = "land-requested"      # fly the last reference until AUTO.LAND
                     t_land = state.time_s
-                ref = reference_at(scen.reference, min(t, scen.duration_s))
+                ref = ref_at(min(t, scen.duration_s))
                 shifted = VehicleState(t, state.p_ned_m, state.v_ned_mps, state.q_ned_frd,
                                        state.omega_frd_radps)
                 if self.predictor is None or horizon <= 0.0:
                     c, status = self.ctrl.update(shifted, ref)
                 else:
                     ahead = self.predictor.predict(shifted, horizon)
-                    c, status = self.ctrl.update(ahead, reference_at(scen.reference, min(t + horizon, scen.duration_s)))
+                    c, status = self.ctrl.update(ahead, ref_at(min(t + horizon, scen.duration_s)))
                     self.predictor.record(t + horizon, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
                 self.send_setpoint(state.time_s, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
-                self._compute_s += 0.05 * ((time.monotonic_ns() - arrived_ns) * 1e-9 - self._compute_s)
+                self.delay.computed(arrived_ns)
                 if phase == "flying":
-                    self.horizons.append(horizon)
+                    self.delay.horizons.append(horizon)
                     self.rows.append(log_row(t, ref, shifted, c, status))
             else:
-                self.send_setpoint(state.time_s, *self._idle())
-                if phase == "streams" and cmd is None and not pending:
+                self.send_setpoint(state.time_s, *self.bridge)
+                if phase == "streams" and cmd is None and not pending and takeover \
+                        and self.found.mode == (MAIN_OFFBOARD, 0):
+                    phase = "flying"              # in OFFBOARD already: the law at the next sample
+                elif phase == "streams" and cmd is None and not pending:
                     phase = "prestream"
                     prestream_from = state.time_s
                 elif phase == "prestream" and state.time_s - prestream_from >= self.opt.prestream_s:
@@ -340,58 +354,14 @@ class OffboardNode:
         self.say("[offboard] landed and disarmed")
         log = np.asarray(self.rows, dtype=float)
         metrics = compute_metrics(log, duration_s=scen.duration_s, settle_after_s=scen.settle_after_s)
-        h = sorted(self.horizons)
-        link = {"timesync": self.sync.stats(), "compute_ms_mean": 1e3 * self._compute_s,
-                "delay_compensation": {
-                    "setting": "auto" if self.delay_setting is None else self.delay_setting,
-                    "horizon_ms_p50": 1e3 * h[len(h) // 2] if h else None,
-                    "horizon_ms_p90": 1e3 * h[int(0.9 * len(h))] if h else None,
-                    "horizon_ms_mean": 1e3 * sum(h) / len(h) if h else None}}
         return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall, "rx": dict(self.rx),
                                     "tx": dict(self.guard.counts),
-                                    "link": link,
+                                    "link": self.delay.stats(),
                                     "settle_after_s": scen.settle_after_s,
                                     "control_rate_hz": self.control_rate_hz, **metrics})
 
-    def _idle(self):
-        return 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-
-    def _log(self, msg) -> None:
-        if self.tlog is not None and msg.get_type() != "BAD_DATA":
-            self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + msg.get_msgbuf())
-
-    def _junk(self) -> None:
-        self.rx["malformed"] += 1
-
-    def _log_raw(self, data: bytes) -> None:
-        self.rx["not_decoded"] += 1
-        if self.tlog is not None:
-            self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + data)
-
-    def _recv(self, timeout: float):
-        """The next decoded message (or None after ``timeout``), logged to the .tlog; frames
-        that could not be decoded are counted in ``rx`` by kind and dropped."""
-        while True:
-            if not self._inbox:
-                self._inbox.extend(receive(self.conn, timeout, WANTED, self._log_raw, self.opt.spin_s,
-                                           junk=self._junk))
-                if not self._inbox:
-                    return None
-            msg = self._inbox.popleft()
-            if msg.get_type() == "BAD_DATA":
-                self.rx[bad_data_kind(msg)] += 1
-                continue
-            if is_unknown_id(msg):
-                self.rx["unknown_message"] += 1
-                continue
-            self.rx["messages"] += 1
-            self._log(msg)
-            return msg
-
     def close(self) -> None:
-        if self.tlog is not None:
-            self.tlog.close()
-            self.tlog = None
+        self.inbox.close()
         try:
             self.conn.close()
         except OSError:

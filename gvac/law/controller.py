@@ -79,6 +79,17 @@ class QuadrotorController:
             c.reset()
         self.clock = StepClock(self.params.nominal_dt_s, self.params.dt_max_s)
 
+    def start_from(self, state: VehicleState) -> None:
+        """Reset, with each channel's command filter at the measured rate (x_c = x2, ẋ_c = 0),
+        so that a take-over of a moving vehicle starts with z2 = 0 instead of the kick of a
+        filter at rest."""
+        self.reset()
+        roll, pitch, _ = frames.quat_to_euler(state.q_ned_frd)
+        rates = frames.body_to_euler_rates(roll, pitch, state.omega_frd_radps)
+        _, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
+        for ch, x2 in zip(self.channels, (alt_rate, *rates)):
+            ch.filter.reset(x2)
+
     def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
         p, model = self.params, self.model
         t, dt = self.clock.tick(state.time_s)

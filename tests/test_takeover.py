@@ -1,0 +1,131 @@
+"""Issue 9: a controller restarted while the vehicle flies takes over without a bump, or
+refuses (exit 4) and leaves it to the failsafe. Real time, separate processes, real UDP."""
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from sitl_helpers import ROOT, Sitl, listen, mavutil
+
+m = mavutil.mavlink
+pytestmark = pytest.mark.slow
+
+
+class Altimeter(threading.Thread):
+    """A ground station on the SITL's GCS link: altitude at 50 Hz and the heartbeats."""
+
+    def __init__(self, port: int):
+        super().__init__(daemon=True)
+        self.c = listen(port)
+        self.samples: list[tuple[float, float]] = []      # (wall, altitude up [m])
+        self.heartbeats: list = []
+        self.running = True
+        self.start()
+
+    def run(self):
+        self.c.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        self.c.mav.command_long_send(1, 1, m.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                     m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000, 0, 0, 0, 0, 0)
+        while self.running:
+            msg = self.c.recv_match(blocking=True, timeout=0.1)
+            if msg is None:
+                continue
+            if msg.get_type() == "LOCAL_POSITION_NED":
+                self.samples.append((time.monotonic(), -msg.z))
+            elif msg.get_type() == "HEARTBEAT":
+                self.heartbeats.append((time.monotonic(), msg))
+
+    def altitude_between(self, t0: float, t1: float) -> list[float]:
+        return [z for t, z in self.samples if t0 <= t <= t1]
+
+    def stop(self):
+        self.running = False
+        self.join(timeout=1)
+
+
+def offboard(port: int, scenario, out, *extra):
+    return subprocess.Popen([sys.executable, "-m", "gvac", "offboard", "--connect", f"udpin:127.0.0.1:{port}",
+                             "--scenario", str(scenario), "--controller", "tuned", "--out", str(out), *extra],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def fly_then_kill(sitl, tmp_path, alt: Altimeter, settle_s: float = 6.0):
+    """Controller A flies `hover` and is killed (SIGKILL) settle_s after its flight starts."""
+    a = offboard(sitl.port, "hover", tmp_path / "a")
+    for line in a.stdout:
+        if "flying the scenario" in line:
+            break
+    time.sleep(settle_s)
+    a.kill()
+    a.wait()
+    return time.monotonic()
+
+
+def scenario_b(tmp_path):
+    f = tmp_path / "b.yaml"
+    f.write_text("extends: hover\nduration_s: 6.0\nsettle_after_s: 2.0\n")
+    return f
+
+
+def check_takeover(tmp_path, alt, killed_at, b):
+    out, err = b.communicate(timeout=60)
+    assert b.returncode == 0, out + err
+    assert "taking over a vehicle flying" in out
+    met = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    before = alt.altitude_between(killed_at - 0.5, killed_at)
+    after = alt.altitude_between(killed_at, killed_at + 4.0)
+    ref = sum(before) / len(before)
+    drop = ref - min(after)
+    errs = {k: v["max_abs_after_settle"] for k, v in met["channels"].items()}
+    print(f"altitude {ref:.3f} m before the kill, lowest {min(after):.3f} m after (drop {drop * 100:.1f} cm); "
+          f"new controller from 2 s: {errs}")
+    assert abs(ref - 1.0) < 0.02                          # A was hovering at 1 m
+    assert drop <= 0.05
+    assert errs["z"] <= 1e-2 and max(errs["roll"], errs["pitch"], errs["yaw"]) <= 2e-2
+
+
+def test_restart_within_the_loss_timeout_takes_over_in_offboard(tmp_path):
+    with Sitl(tmp_path, "--loss-timeout", "3", scenario="hover") as sitl:
+        alt = Altimeter(sitl.gcs_port)
+        killed_at = fly_then_kill(sitl, tmp_path, alt)
+        time.sleep(0.2)
+        b = offboard(sitl.port, scenario_b(tmp_path), tmp_path / "b")
+        check_takeover(tmp_path, alt, killed_at, b)
+        alt.stop()
+        stats = sitl.stop()
+    assert not stats["failsafe"]
+
+
+def test_restart_after_the_failsafe_takes_over_from_the_hold(tmp_path):
+    with Sitl(tmp_path, "--loss-timeout", "1", "--failsafe-hold", "6", scenario="hover") as sitl:
+        alt = Altimeter(sitl.gcs_port)
+        killed_at = fly_then_kill(sitl, tmp_path, alt)
+        time.sleep(1.5)                                   # the failsafe holds (AUTO.LOITER)
+        assert any(h.custom_mode == (4 << 16 | 3 << 24) for t, h in alt.heartbeats if t > killed_at)
+        b = offboard(sitl.port, scenario_b(tmp_path), tmp_path / "b")
+        check_takeover(tmp_path, alt, killed_at, b)
+        alt.stop()
+        sitl.stop()
+
+
+def test_no_takeover_refuses_and_the_failsafe_lands(tmp_path):
+    with Sitl(tmp_path, "--loss-timeout", "1", scenario="hover") as sitl:
+        alt = Altimeter(sitl.gcs_port)
+        killed_at = fly_then_kill(sitl, tmp_path, alt, settle_s=4.0)
+        b = offboard(sitl.port, scenario_b(tmp_path), tmp_path / "b", "--no-takeover")
+        out, err = b.communicate(timeout=30)
+        assert b.returncode == 4, out + err
+        assert "--no-takeover" in err
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            hb = [h for t, h in alt.heartbeats if t > killed_at]
+            if hb and not hb[-1].base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED:
+                break
+            time.sleep(0.2)
+        alt.stop()
+        stats = sitl.stop()
+    assert not stats["armed"]
+    assert max(alt.altitude_between(time.monotonic() - 1.0, time.monotonic())) < 0.05   # on the ground
