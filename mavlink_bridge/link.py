@@ -67,15 +67,54 @@ def _allow_unsigned(_mav, msg_id: int) -> bool:
     return msg_id in UNSIGNED_OK
 
 
-def setup_signing(mav: "mavlink2.MAVLink", key: bytes, link_id: int = 0) -> None:
-    """Sign outgoing messages; refuse unsigned incoming ones except HEARTBEAT/RADIO_STATUS."""
+NEW_STREAM_WINDOW = 6000 * 1000     # a new stream may start at most 1 min behind our time (10 µs units)
+
+
+def check_signature(mav: "mavlink2.MAVLink", msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+    """MAVLink 2 signature check that verifies before it stores: pymavlink's own stores the
+    frame's timestamp first, so one forged frame with a future timestamp would lock the real
+    peer out. Here a frame whose HMAC fails changes nothing; a genuine frame is refused if its
+    timestamp is not newer than its stream's (link id, system, component) last one, or, for
+    a stream not seen yet, more than a minute behind our time (a replay)."""
+    sg = mav.signing
+    h = hashlib.new("sha256")
+    h.update(sg.secret_key)
+    h.update(msgbuf[:-6])
+    if h.digest()[:6] != bytes(msgbuf[-6:]):
+        return False
+    tlow, thigh = mav.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+    timestamp = tlow + (thigh << 32)
+    key = (msgbuf[-13], src_system, src_component)
+    last = sg.stream_timestamps.get(key)
+    if (last is not None and timestamp <= last) or (last is None and timestamp + NEW_STREAM_WINDOW < sg.timestamp):
+        return False
+    sg.stream_timestamps[key] = timestamp
+    sg.timestamp = max(sg.timestamp, timestamp)
+    return True
+
+
+def setup_signing(mav: "mavlink2.MAVLink", key: bytes, link_id: int = 0,
+                  stream_timestamps: dict | None = None) -> None:
+    """Sign outgoing messages with ``link_id``; refuse unsigned incoming ones except
+    HEARTBEAT/RADIO_STATUS; check signatures with ``check_signature``. Codecs that share
+    ``stream_timestamps`` (one dict for every link of a vehicle) refuse a frame captured on
+    one link and replayed on another."""
     s = mav.signing
     s.secret_key = key
     s.link_id = link_id
     s.sign_outgoing = True
     s.allow_unsigned_callback = _allow_unsigned
+    if stream_timestamps is not None:
+        s.stream_timestamps = stream_timestamps
+    mav.check_signature = lambda msgbuf, src_system, src_component: check_signature(
+        mav, msgbuf, src_system, src_component)
     # MAVLink timestamps: 10 µs units since 2015-01-01
     s.timestamp = max(s.timestamp, int((time.time() - 1420070400) * 1e5))
+
+
+def signed(msg) -> bool:
+    """True if the message arrived with a signature that passed ``check_signature``."""
+    return bool(getattr(msg, "_signed", False))
 
 
 def connect(url: str, *, source_system: int = 255, source_component: int = 191,
@@ -165,8 +204,18 @@ def split_frames(data: bytes) -> list[tuple[int, bytes]] | None:
     return out
 
 
+def pin_peer(conn, addr) -> None:
+    """A udpin connection that from now on talks to ``addr`` alone: pymavlink's udpin sends to
+    every address that ever wrote to its port, so a stray sender would receive everything;
+    after this, ``receive`` drops what others send (``stray``) and ``write`` goes to ``addr``."""
+    if isinstance(conn, mavutil.mavudp) and conn.udp_server and addr is not None:
+        conn.clients = {addr}
+        conn.clients_last_alive = {addr: time.time()}
+        conn.pinned_peer = addr
+
+
 def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
-            spin_s: float = 0.0, junk=None) -> list:
+            spin_s: float = 0.0, junk=None, stray=None) -> list:
     """The messages that arrive within ``timeout`` [s] (at least one datagram's worth, or none).
 
     On UDP this reads the socket and parses each datagram directly (pymavlink's recv_match
@@ -176,6 +225,8 @@ def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
     ``skipped(frame)`` (e.g. straight into a .tlog) instead. ``spin_s`` > 0 busy-waits that
     long before sleeping in select() (lockstep on a core of its own: a faster answer). Each
     datagram is parsed on its own: a partial frame at its end is dropped, and ``junk()`` called.
+    After ``pin_peer``, datagrams from any other address are dropped, and ``stray(addr)`` called.
+    Each message carries the address it came from as ``_rx_addr``.
     """
     import select as _select
 
@@ -191,10 +242,19 @@ def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
         if not ready:
             return []
         out = []
+        peer = getattr(conn, "pinned_peer", None)
         for _ in range(64):
-            data = conn.recv()            # also records the sender, for udpin replies
-            if not data:
+            try:
+                data, addr = conn.port.recvfrom(65535)
+            except OSError:               # nothing waiting (or ICMP refused): done
                 break
+            if peer is not None and addr != peer:
+                if stray is not None:
+                    stray(addr)           # not our peer: dropped unread, and it gets nothing
+                continue
+            if conn.udp_server and peer is None:
+                conn.clients.add(addr)    # as pymavlink's recv: udpin answers its senders
+                conn.clients_last_alive[addr] = time.time()
             if wanted is not None:
                 frames = split_frames(data)
                 if frames is not None:
@@ -208,6 +268,8 @@ def receive(conn, timeout: float, wanted: frozenset | None = None, skipped=None,
                     data = keep
             msgs = conn.mav.parse_buffer(data)
             if msgs:
+                for msg in msgs:
+                    msg._rx_addr = addr
                 out.extend(msgs)
             if reset_parser(conn.mav) and junk is not None:
                 junk()

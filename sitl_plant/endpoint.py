@@ -15,7 +15,8 @@ MAX_DATAGRAM = 1200       # bytes; more queued messages go out in the next datag
 
 class UdpEndpoint:
     def __init__(self, name: str, local_port: int, remote, streams: dict, sysid: int, compid: int,
-                 phys_hz: float, signing_key: bytes | None):
+                 phys_hz: float, signing_key: bytes | None, link_id: int = 0,
+                 stream_timestamps: dict | None = None):
         self.name = name
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)   # bursts are not lost
@@ -24,8 +25,9 @@ class UdpEndpoint:
         self.remote = remote
         self.out = bytearray()
         self.mav = codec(sysid, compid)
-        if signing_key is not None:
-            setup_signing(self.mav, signing_key)
+        self.signing = signing_key is not None
+        if self.signing:
+            setup_signing(self.mav, signing_key, link_id, stream_timestamps)
         self.schedule = StreamSchedule(streams, phys_hz)
 
     def send(self, msg) -> None:

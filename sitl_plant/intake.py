@@ -41,6 +41,7 @@ class Counters:
     duplicate: int = 0                   # an exact repeat of the applied one: not applied
     from_future: int = 0                 # stamped after the newest sample sent: invalid
     timesync: int = 0                    # TIMESYNC requests answered
+    peer_refused: int = 0                # unsigned HEARTBEATs on a signed link: not a new peer
     lockstep_missed: int = 0
     realtime_overruns: int = 0
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flight_common.px4_loops import Px4Gains
-from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.link import mavlink2 as mavlink, signed
 from mavlink_bridge.messages import Limits
 
 from .clock import Pacer, SampleBook
@@ -72,13 +72,14 @@ class SitlServer:
         self.phys_hz = 1.0 / plant.dt
         v = plant.vehicle
         limits = Limits(v.thrust_max_n, v.torque_max_nm)
+        stamps: dict = {}       # one signing timestamp table for every link: no cross-link replay
         self.links = [UdpEndpoint("offboard", options.offboard_local_port, options.offboard_remote,
                                   OFFBOARD_STREAMS, options.system_id, options.component_id,
-                                  self.phys_hz, options.signing_key)]
+                                  self.phys_hz, options.signing_key, 0, stamps)]
         if options.gcs_remote is not None:
             self.links.append(UdpEndpoint("gcs", options.gcs_local_port, options.gcs_remote,
                                           GCS_STREAMS, options.system_id, options.component_id,
-                                          self.phys_hz, options.signing_key))
+                                          self.phys_hz, options.signing_key, 1, stamps))
         self.commander = Commander(options.commander_settings(), now=lambda: plant.t,
                                    where=plant.true_state, text=self.statustext,
                                    announce=self._announce)
@@ -193,9 +194,15 @@ class SitlServer:
         peer = False
         for msg in self.intake.parse(link, data):
             if self.on_message(link, msg) and msg.get_type() == "HEARTBEAT":
-                peer = True
+                # a link's peer: the one that announces itself with a HEARTBEAT, which on a
+                # signed link must be signed (heartbeats may come unsigned, as on PX4, but an
+                # unsigned one must not redirect the telemetry)
+                if not link.signing or signed(msg):
+                    peer = True
+                elif addr != link.remote:
+                    self.count.peer_refused += 1
         if peer:
-            link.remote = addr     # answer the peer that announces itself with a HEARTBEAT
+            link.remote = addr
         self.report_rejects()
 
     def on_message(self, link: UdpEndpoint, msg) -> bool:

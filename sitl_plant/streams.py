@@ -60,8 +60,12 @@ class StreamSchedule:
             self.next_due.pop(msg_id, None)
             self.earliest = min(self.next_due.values(), default=NEVER)
             return
-        self.intervals[msg_id] = max(1, int(round(self.phys_hz / hz)))
-        self.next_due[msg_id] = now_step
+        n = max(1, int(round(self.phys_hz / hz)))
+        self.intervals[msg_id] = n
+        # on the grid of multiples of the interval, not from whenever the request came: two
+        # streams of one rate then sample the same instants (a position and an attitude of the
+        # same instant, whatever order their SET_MESSAGE_INTERVALs arrived in), as gvac sim does
+        self.next_due[msg_id] = -(-now_step // n) * n
         self.earliest = min(self.next_due.values())
 
     def take_due(self, step: int) -> list[int]:

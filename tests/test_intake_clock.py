@@ -158,7 +158,8 @@ def test_offboard_process_counts_frames_it_cannot_decode(tmp_path):
         assert [m.get_type() for m in got] == ["HEARTBEAT"]
         # the unknown id is a frame of an id it does not use: logged, not decoded
         assert node.rx == {"messages": 1, "not_decoded": 1, "malformed": 2, "bad_signature": 0,
-                           "unknown_message": 0, "wrong_source": 0, "invalid_telemetry": 0}
+                           "unknown_message": 0, "wrong_source": 0, "invalid_telemetry": 0,
+                           "stray_datagrams": 0}
         garbage = bytes(range(256))                      # not MAVLink 2 frames: decoded, refused
         s.sendto(garbage, ("127.0.0.1", port))
         s.sendto(hb, ("127.0.0.1", port))
@@ -180,3 +181,17 @@ def test_non_finite_fields_are_still_rejected(value):
         assert srv.count.invalid_field == 1 and srv.count.unsupported == 0 and srv.setpoint is None
     finally:
         srv.close()
+
+
+def test_streams_of_one_rate_sample_the_same_instants():
+    """Two 250 Hz streams requested at different steps (their SET_MESSAGE_INTERVALs arrive
+    apart) are due at the same steps, the multiples of 4 at 1 kHz: a position and an attitude
+    of one instant, whatever the order of the requests."""
+    from sitl_plant.streams import StreamSchedule
+    s = StreamSchedule({}, 1000.0)
+    s.set_rate(32, 250.0, 5)          # LOCAL_POSITION_NED asked at step 5
+    s.set_rate(31, 250.0, 7)          # ATTITUDE_QUATERNION at step 7
+    due = {k: s.take_due(k) for k in range(5, 20)}
+    assert {k for k, v in due.items() if 32 in v} == {8, 12, 16}
+    assert {k for k, v in due.items() if 31 in v} == {8, 12, 16}
+    assert due[8] == [32, 31]          # the sample last, after the position of its instant

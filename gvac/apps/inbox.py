@@ -20,9 +20,11 @@ class Inbox:
         self.conn, self.wanted, self.spin_s = conn, wanted, spin_s
         self._queue: deque = deque()
         # decoded messages; frames of ids not used (logged, not decoded); undecodable frames
-        # by kind; then what the process itself refused (another source, invalid telemetry)
+        # by kind; then what the process itself refused (another source, invalid telemetry,
+        # datagrams from another address than the autopilot's once it is known)
         self.rx = {"messages": 0, "not_decoded": 0, "malformed": 0, "bad_signature": 0,
-                   "unknown_message": 0, "wrong_source": 0, "invalid_telemetry": 0}
+                   "unknown_message": 0, "wrong_source": 0, "invalid_telemetry": 0,
+                   "stray_datagrams": 0}
         self.tlog = open(tlog, "wb") if tlog is not None else None
         if self.tlog is not None:
             conn.mav.set_send_callback(self.log)
@@ -30,6 +32,9 @@ class Inbox:
     def log(self, msg) -> None:
         if self.tlog is not None and msg.get_type() != "BAD_DATA":
             self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + msg.get_msgbuf())
+
+    def _stray(self, addr) -> None:
+        self.rx["stray_datagrams"] += 1
 
     def _junk(self) -> None:
         self.rx["malformed"] += 1
@@ -45,7 +50,7 @@ class Inbox:
         while True:
             if not self._queue:
                 self._queue.extend(receive(self.conn, timeout, self.wanted, self._log_raw, self.spin_s,
-                                           junk=self._junk))
+                                           junk=self._junk, stray=self._stray))
                 if not self._queue:
                     return None
             msg = self._queue.popleft()

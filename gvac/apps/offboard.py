@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink
+from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, pin_peer
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)
@@ -152,6 +152,7 @@ class OffboardNode:
             msg = self._recv(0.2)
             if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+                pin_peer(self.conn, getattr(msg, "_rx_addr", None))     # it alone, from now on
                 self.found.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.found.mode = px4_mode_of(msg.custom_mode)
                 self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
