@@ -6,6 +6,7 @@ the process does not use are not decoded: their bytes go straight into the .tlog
 """
 from __future__ import annotations
 
+import select
 import struct
 import time
 from collections import deque
@@ -43,6 +44,15 @@ class Inbox:
         self.rx["not_decoded"] += 1
         if self.tlog is not None:
             self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + data)
+
+    def backlog(self) -> bool:
+        """Messages received and not handed out yet, or datagrams waiting in the socket."""
+        if self._queue:
+            return True
+        try:
+            return bool(select.select([self.conn.port], [], [], 0.0)[0])
+        except (AttributeError, OSError, ValueError):
+            return False
 
     def recv(self, timeout: float):
         """The next decoded message (or None after ``timeout``), logged to the .tlog; frames

@@ -50,6 +50,7 @@ WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COM
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
                     mavlink.MAVLINK_MSG_ID_TIMESYNC, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET})
+STATE_KINDS = ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
 MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
@@ -241,12 +242,15 @@ class OffboardNode:
                                         f"{self.opt.command_deadline_s:g} s ({cmd.tries} tries)")
                 self.send_command(cmd)
             msg = self._recv(0.05)
-            # stale: no new state for the timeout, whatever else still arrives (heartbeats)
-            if self.telemetry.lost():
-                raise OffboardError(
-                    f"telemetry stale for {self.telemetry.silence_s():.2f} s (last stamp "
-                    f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
-                    "autopilot's failsafe takes over", code=3)
+            # stale: no new state for the timeout, whatever else still arrives (heartbeats);
+            # judged only when nothing is waiting, so that a process that was not scheduled
+            # for a while reads its backlog of fresh telemetry before it judges
+            if msg is None or (msg.get_type() not in STATE_KINDS and not self.inbox.backlog()):
+                if self.telemetry.lost():
+                    raise OffboardError(
+                        f"telemetry stale for {self.telemetry.silence_s():.2f} s (last stamp "
+                        f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
+                        "autopilot's failsafe takes over", code=3)
             if msg is None:
                 continue
             kind = msg.get_type()

@@ -1,0 +1,83 @@
+"""Issue 9: a seeded fuzzer (tests/fuzz.py) against the SITL during a real-time OFFBOARD
+flight: over 100 000 hostile messages, no crash, nothing refused applied, the flight within
+its bounds, and every counter equal to what the fuzzer built."""
+import json
+import re
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from fuzz import Fuzzer
+from sitl_helpers import ROOT, Sitl
+
+COUNTED = ("malformed", "unknown_message", "wrong_target", "invalid_field", "reordered",
+           "from_future", "bad_signature")
+
+
+def sitl_port(sitl) -> int:
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        found = re.search(r"offboard link udp 127\.0\.0\.1:(\d+)", sitl.log_path.read_text())
+        if found:
+            return int(found.group(1))
+        time.sleep(0.05)
+    raise AssertionError("the SITL did not say its port")
+
+
+def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=None):
+    datagrams = []
+    while fuzzer.messages < n_messages:
+        datagrams.append(fuzzer.datagram())
+    scen = tmp_path / "short.yaml"
+    scen.write_text("extends: paper\nduration_s: 24.0\n")
+    with Sitl(tmp_path, *sitl_args) as sitl:
+        port = sitl_port(sitl)
+        extra = ["--signing-key", str(key)] if key else []
+        ctl = subprocess.Popen([sys.executable, "-m", "gvac", "offboard", "--connect", f"udpin:127.0.0.1:{sitl.port}",
+                                "--scenario", str(scen), "--out", str(tmp_path / "o"), *extra],
+                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for line in ctl.stdout:
+            if "flying the scenario" in line:
+                break
+        time.sleep(1.0)
+        fz = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        t0 = time.monotonic()
+        for i in range(0, len(datagrams), 100):            # bursts of 100 datagrams, over 20 s
+            for d in datagrams[i:i + 100]:
+                fz.sendto(d, ("127.0.0.1", port))
+            time.sleep(max(0.0, t0 + 20.0 * (i + 100) / len(datagrams) - time.monotonic()))
+        fz.close()
+        out, err = ctl.communicate(timeout=90)
+        stats = sitl.stop()
+    assert ctl.returncode == 0, out + err
+    met = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    return stats, met
+
+
+def check(stats, met, fuzzer):
+    c = stats["counters"]
+    got = {k: c[k] for k in COUNTED}
+    want = {k: fuzzer.expected.get(k, 0) for k in COUNTED}
+    errs = {k: v["max_abs_after_settle"] for k, v in met["channels"].items()}
+    print(f"{fuzzer.messages} messages; counted {got}; flight {errs}")
+    assert got == want
+    assert errs["z"] <= 2e-2 and max(errs["roll"], errs["pitch"], errs["yaw"]) <= 2e-2
+
+
+@pytest.mark.slow
+def test_fuzzing_an_unsigned_vehicle_in_flight(tmp_path):
+    f = Fuzzer(seed=11)
+    stats, met = fly_under_fuzz(tmp_path, f, 100_000)
+    check(stats, met, f)
+
+
+@pytest.mark.slow
+def test_fuzzing_a_signed_vehicle_in_flight(tmp_path):
+    key = tmp_path / "key"
+    key.write_text(bytes(range(32)).hex())
+    f = Fuzzer(seed=12, key=bytes(range(32)), wrong_key=bytes(range(1, 33)))
+    stats, met = fly_under_fuzz(tmp_path, f, 100_000, "--signing-key", str(key), key=key)
+    check(stats, met, f)
