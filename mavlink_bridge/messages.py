@@ -86,18 +86,21 @@ class StateAssembler:
     """Builds a VehicleState on each new ATTITUDE_QUATERNION, with the newest
     LOCAL_POSITION_NED, stamped with the attitude's time. A position older than
     ``max_position_age_ms`` is not paired (InvalidMessage); a sample not newer than the last
-    is not used (time order).
+    is not used (time order); one more than ``max_leap_ms`` after the last is used only once
+    the next sample confirms the leap; a quaternion that is not a unit one is refused.
 
     The SITL sends the position of an instant just before its attitude sample, so in
     lockstep both carry the same stamp. ``add`` returns the new state, or None; a sample
     whose stamp was already seen sets ``repeated`` (the lockstep beacon: answer it again).
     """
 
-    def __init__(self, max_position_age_ms: int = 20):
+    def __init__(self, max_position_age_ms: int = 20, max_leap_ms: int = 1000):
         self.pos = None
         self.last_stamp_ms: int | None = None
         self.repeated = False
         self.max_position_age_ms = max_position_age_ms
+        self.max_leap_ms = max_leap_ms
+        self._leap: int | None = None
 
     def add(self, msg) -> VehicleState | None:
         self.repeated = False
@@ -119,7 +122,18 @@ class StateAssembler:
         if self.last_stamp_ms is not None and a.time_boot_ms <= self.last_stamp_ms:
             self.repeated = a.time_boot_ms == self.last_stamp_ms
             return None
+        if self.last_stamp_ms is not None and a.time_boot_ms > self.last_stamp_ms + self.max_leap_ms:
+            # one sample far ahead would make every later one look old: believe a leap only
+            # when the next sample confirms it (a clock that really jumped, a link back up)
+            leap, self._leap = self._leap, a.time_boot_ms
+            if leap is None or not leap < a.time_boot_ms <= leap + self.max_leap_ms:
+                raise InvalidMessage(f"ATTITUDE_QUATERNION stamped {a.time_boot_ms - self.last_stamp_ms} ms "
+                                     "after the last: held until the next sample confirms it")
+        self._leap = None
         self.last_stamp_ms = a.time_boot_ms
+        n = math.sqrt(a.q1 * a.q1 + a.q2 * a.q2 + a.q3 * a.q3 + a.q4 * a.q4)
+        if abs(n - 1.0) > 1e-2:     # float32 rounding is ~1e-7; anything else is not an attitude
+            raise InvalidMessage(f"ATTITUDE_QUATERNION not a unit quaternion (|q| = {n:.4g})")
         q = frames.quat_normalize((a.q1, a.q2, a.q3, a.q4))
         return VehicleState(a.time_boot_ms / 1000.0, (p.x, p.y, p.z), (p.vx, p.vy, p.vz), q,
                             (a.rollspeed, a.pitchspeed, a.yawspeed))

@@ -230,3 +230,25 @@ def test_a_stale_position_is_not_paired_with_a_fresh_attitude():
     with pytest.raises(InvalidMessage, match="21 ms older"):
         a.add(mav.attitude_quaternion_encode(1021, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0]))
     assert a.add(mav.attitude_quaternion_encode(1003, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0])) is None  # older
+
+
+def test_a_leap_ahead_is_believed_only_when_confirmed():
+    """One forged sample far ahead must not make every honest one look old (the controller
+    would freeze); a real jump (the next sample agrees) is taken."""
+    from mavlink_bridge.link import codec
+    from mavlink_bridge.messages import InvalidMessage, StateAssembler
+    mav = codec(1, 1)
+    a = StateAssembler()
+
+    def sample(t):
+        a.add(mav.local_position_ned_encode(t, 0, 0, -1, 0, 0, 0))
+        return a.add(mav.attitude_quaternion_encode(t, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0]))
+    assert sample(1000).time_s == 1.0
+    with pytest.raises(InvalidMessage, match="held"):
+        sample(900_000)
+    assert sample(1004).time_s == 1.004                     # the honest stream goes on
+    with pytest.raises(InvalidMessage, match="held"):
+        sample(5000)
+    assert sample(5004).time_s == 5.004                     # confirmed: a real jump
+    with pytest.raises(InvalidMessage, match="unit quaternion"):
+        a.add(mav.attitude_quaternion_encode(5008, 0, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0]))

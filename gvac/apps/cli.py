@@ -134,7 +134,7 @@ def cmd_sitl(args) -> int:
 def cmd_offboard(args) -> int:
     from mavlink_bridge.link import LinkError
 
-    from .metrics import write_json, write_log_csv
+    from .metrics import write_json
     from .offboard import OffboardError, OffboardNode, OffboardOptions
     from .plot import plot_tracking
 
@@ -145,6 +145,7 @@ def cmd_offboard(args) -> int:
     _positive("--command-deadline", args.command_deadline, "s")
     opts = OffboardOptions(connect=args.connect, output=args.output,
                            signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog",
+                           log_csv=out / "log.csv",
                            spin_s=args.spin_ms / 1000.0, command_deadline_s=args.command_deadline,
                            takeover=not args.no_takeover)
     try:
@@ -164,7 +165,6 @@ def cmd_offboard(args) -> int:
     metrics = {"scenario": str(args.scenario), "controller": str(args.controller),
                "output": args.output, **res.metrics}
     write_json(out / "metrics.json", metrics)
-    write_log_csv(out / "log.csv", res.log)
     plot_tracking(res.log, out / "tracking.png",
                   f"gvac offboard ({args.output}): scenario {args.scenario}, controller {args.controller}")
     print_summary(metrics, out)

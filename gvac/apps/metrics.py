@@ -74,6 +74,38 @@ def compute_metrics(log: np.ndarray, *, duration_s: float, settle_after_s: float
     }
 
 
+class RowLog:
+    """The log of a run, row by row: streamed to ``path`` as it grows (a long flight keeps no
+    rows in memory), or kept in memory without a path; ``array()`` gives it whole."""
+
+    def __init__(self, path: Path | None = None):
+        self.path = path
+        self.rows: list[list[float]] = []
+        self.n = 0
+        self._f = None
+        if path is not None:
+            self._f = open(path, "w")
+            self._f.write(",".join(LOG_COLUMNS) + "\n")
+
+    def append(self, row: list[float]) -> None:
+        self.n += 1
+        if self._f is None:
+            self.rows.append(row)
+        else:
+            self._f.write(",".join(f"{v:.9g}" for v in row) + "\n")
+
+    def array(self) -> np.ndarray:
+        if self._f is None:
+            return np.asarray(self.rows, dtype=float).reshape(-1, len(LOG_COLUMNS))
+        self._f.flush()
+        return read_log_csv(self.path) if self.n else np.zeros((0, len(LOG_COLUMNS)))
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+
 def write_log_csv(path: Path, log: np.ndarray) -> None:
     np.savetxt(path, log, delimiter=",", header=",".join(LOG_COLUMNS), comments="", fmt="%.9g")
 

@@ -41,7 +41,7 @@ from ..law.registry import AnyControllerParams, make_controller
 from .guard import SetpointGuard
 from .inbox import Inbox
 from .linkdelay import LinkDelay
-from .metrics import compute_metrics, log_row
+from .metrics import RowLog, compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
 from .takeover import EXIT_REFUSED, Found, JoinedReference, decide
 
@@ -79,6 +79,7 @@ class OffboardOptions:
     land_timeout_s: float = 30.0           # telemetry time to wait for the disarm
     signing_key: bytes | None = None
     tlog: Path | None = None
+    log_csv: Path | None = None            # the log, streamed here row by row (None: in memory)
     source_system: int = 255
     source_component: int = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
     spin_s: float = 0.0                    # busy-wait for telemetry before sleeping (lockstep)
@@ -126,7 +127,7 @@ class OffboardNode:
         self.found = Found()
         self.bridge = (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))   # what is sent before the law
         self.assembler = StateAssembler()
-        self.rows: list[list[float]] = []
+        self.rows = RowLog(options.log_csv)
         self.last_setpoint = None
         self.last_text = ""
         self.armed_seen = False
@@ -357,7 +358,7 @@ class OffboardNode:
                 elif phase == "landing" and t_land is not None and state.time_s - t_land > self.opt.land_timeout_s:
                     raise OffboardError(f"not disarmed {self.opt.land_timeout_s:.0f} s after NAV_LAND")
         self.say("[offboard] landed and disarmed")
-        log = np.asarray(self.rows, dtype=float)
+        log = self.rows.array()
         metrics = compute_metrics(log, duration_s=scen.duration_s, settle_after_s=scen.settle_after_s)
         return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall, "rx": dict(self.rx),
                                     "tx": dict(self.guard.counts),
@@ -367,6 +368,7 @@ class OffboardNode:
 
     def close(self) -> None:
         self.inbox.close()
+        self.rows.close()
         try:
             self.conn.close()
         except OSError:
