@@ -15,7 +15,7 @@ class LinkDelay:
         self.sync = TimeSync()
         self._sent = -math.inf
         self.compute_s = 0.0                # mean computing time, sample arrival → setpoint sent
-        self.horizons: list[float] = []     # the delay compensated at each flying step [s]
+        self.horizons = Quantiles()         # the delay compensated at each flying step [s]
 
     def tick(self) -> None:
         """Send a TIMESYNC request if one is due."""
@@ -48,10 +48,40 @@ class LinkDelay:
         self.compute_s += 0.05 * ((time.monotonic_ns() - arrived_ns) * 1e-9 - self.compute_s)
 
     def stats(self) -> dict:
-        h = sorted(self.horizons)
+        h = self.horizons
         return {"timesync": self.sync.stats(), "compute_ms_mean": 1e3 * self.compute_s,
                 "delay_compensation": {
                     "setting": "auto" if self.setting is None else self.setting,
-                    "horizon_ms_p50": 1e3 * h[len(h) // 2] if h else None,
-                    "horizon_ms_p90": 1e3 * h[int(0.9 * len(h))] if h else None,
-                    "horizon_ms_mean": 1e3 * sum(h) / len(h) if h else None}}
+                    "horizon_ms_p50": h.quantile_ms(0.5), "horizon_ms_p90": h.quantile_ms(0.9),
+                    "horizon_ms_mean": h.mean_ms()}}
+
+
+class Quantiles:
+    """Delays [s] in 0.1 ms bins up to 200 ms (and one overflow bin), exact mean: the same
+    memory for a flight of any length."""
+
+    BIN_S, BINS = 1e-4, 2000
+
+    def __init__(self):
+        self.counts = [0] * (self.BINS + 1)
+        self.n = 0
+        self.total = 0.0
+
+    def append(self, x: float) -> None:
+        self.counts[min(int(x / self.BIN_S), self.BINS) if x > 0.0 else 0] += 1
+        self.n += 1
+        self.total += x
+
+    def mean_ms(self) -> float | None:
+        return 1e3 * self.total / self.n if self.n else None
+
+    def quantile_ms(self, q: float) -> float | None:
+        """The bin (its middle) holding the q-quantile."""
+        if not self.n:
+            return None
+        k, seen = min(self.n - 1, int(q * self.n)), 0
+        for i, c in enumerate(self.counts):
+            seen += c
+            if seen > k:
+                return 1e3 * (i + 0.5) * self.BIN_S
+        return None
