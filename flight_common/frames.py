@@ -90,14 +90,19 @@ def quat_to_rotmat(q: Quat) -> tuple[Vec3, Vec3, Vec3]:
     )
 
 
-def body_to_euler_rates(roll_rad: float, pitch_rad: float, omega_frd_radps: Vec3) -> Vec3:
+def body_to_euler_rates(roll_rad: float, pitch_rad: float, omega_frd_radps: Vec3,
+                        cos_pitch_min: float = 1e-6) -> Vec3:
     """Body rates (p, q, r) [rad/s] → ZYX Euler rates (φ̇, θ̇, ψ̇) [rad/s].
 
-    [φ̇ θ̇ ψ̇]ᵀ = W(φ, θ) [p q r]ᵀ; singular at θ = ±π/2.
+    [φ̇ θ̇ ψ̇]ᵀ = W(φ, θ) [p q r]ᵀ. W is singular at θ = ±π/2: cos θ enters as at least
+    ``cos_pitch_min`` in magnitude (sign kept), so every Euler rate stays finite and bounded
+    by (|p| + |q| + |r|)/cos_pitch_min.
     """
     p, q, r = omega_frd_radps
     sphi, cphi = math.sin(roll_rad), math.cos(roll_rad)
     cth = math.cos(pitch_rad)
+    if abs(cth) < cos_pitch_min:
+        cth = math.copysign(cos_pitch_min, cth)
     tth = math.sin(pitch_rad) / cth
     return (
         p + (q * sphi + r * cphi) * tth,

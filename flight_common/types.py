@@ -49,3 +49,12 @@ class AttitudeSetpoint:
     thrust_n: float
     q_ned_frd: tuple[float, float, float, float]
     yaw_rate_radps: float = 0.0
+
+
+@dataclass(frozen=True)
+class DeliveredWrench:
+    """What the vehicle delivered of the last command: collective thrust [N] and body torques
+    FRD [N·m], as its mixer made them (in process: the mixer's result; over MAVLink: rebuilt
+    from the reported motor outputs and the known mixer)."""
+    thrust_n: float
+    torque_frd_nm: tuple[float, float, float]

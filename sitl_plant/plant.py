@@ -71,11 +71,16 @@ class Plant:
     # -- commands --------------------------------------------------------------------
     def command_wrench(self, thrust_n: float, torque_frd_nm: tuple[float, float, float]) -> PlantOutput:
         """Collective thrust [N] and body torques [N·m] through the mixer to the rotors."""
-        res = self.mixer.mix(thrust_n, torque_frd_nm)
-        self.motor_cmd = list(res.rotor_thrust_n)
-        w = rotor_wrench(self.c, res.rotor_thrust_n)
-        self.output = PlantOutput(w[0], (w[1], w[2], w[3]), res.rotor_thrust_n, res.saturated)
+        self.output = self.mix(thrust_n, torque_frd_nm)
+        self.motor_cmd = list(self.output.rotor_thrust_n)
         return self.output
+
+    def mix(self, thrust_n: float, torque_frd_nm: tuple[float, float, float]) -> PlantOutput:
+        """What the mixer makes of a wrench command, without applying it: the rotor thrust
+        commands and the thrust [N] and torques [N·m] they give (the wrench delivered)."""
+        res = self.mixer.mix(thrust_n, torque_frd_nm)
+        w = rotor_wrench(self.c, res.rotor_thrust_n)
+        return PlantOutput(w[0], (w[1], w[2], w[3]), res.rotor_thrust_n, res.saturated)
 
     def command_rotors(self, rotor_thrust_n) -> None:
         lo, hi = self.vehicle.motor_thrust_min_n, self.vehicle.motor_thrust_max_n

@@ -79,6 +79,25 @@ class StreamSchedule:
         return due_now
 
 
+def specific_force_frd(plant: Plant, q_ned_frd) -> tuple[float, float, float]:
+    """What an accelerometer reads [m/s², FRD]: the acceleration minus gravity, rotated into
+    the body. On the ground its reaction holds the vehicle (no sinking, no sliding: the
+    plant's ground model), so there the NED acceleration is 0 but for a lift-off upwards,
+    and at rest the reading is −g on the body z axis, not the free fall of the rigid body
+    alone."""
+    p = plant
+    w = rotor_wrench(p.c, p.motors)
+    f_ext, tau_ext = p.last_wrench_ext
+    d = derivative(p.x, w, f_ext, tau_ext, p.c)
+    a_n, a_e, a_d = d[3], d[4], d[5]
+    if p.x[2] >= 0.0:                        # on the ground plane (NED down positive)
+        a_n = a_e = 0.0
+        a_d = min(a_d, 0.0)
+    R = frames.quat_to_rotmat(q_ned_frd)
+    a = (a_n, a_e, a_d - p.c.g)              # specific force in NED
+    return tuple(R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3))
+
+
 class Telemetry:
     """Encodes each telemetry message from the vehicle as it is now."""
 
@@ -133,12 +152,7 @@ class Telemetry:
             return [self.state_msgs(mav)[STATE_MSGS[mid]]]
         if mid == mavlink.MAVLINK_MSG_ID_HIGHRES_IMU:
             s = self.measurement()
-            w = rotor_wrench(p.c, p.motors)
-            f_ext, tau_ext = p.last_wrench_ext
-            d = derivative(p.x, w, f_ext, tau_ext, p.c)
-            R = frames.quat_to_rotmat(s.q_ned_frd)
-            a = (d[3], d[4], d[5] - p.c.g)           # specific force in NED
-            acc = tuple(R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3))
+            acc = specific_force_frd(p, s.q_ned_frd)
             return [mav.highres_imu_encode(int(p.t * 1e6), *acc, *s.omega_frd_radps, 0.21, 0.0, 0.42,
                                            1013.25 - 0.12 * (-s.p_ned_m[2]), 0.0, -s.p_ned_m[2],
                                            25.0, 0x1FFF, 0)]

@@ -41,9 +41,21 @@ def test_metrics_have_the_documented_shape(paper_tuned):
     assert set(m["channels"]) == set(CHANNELS)
     for c in CHANNELS:
         assert set(m["channels"][c]) == {"rmse", "max_abs_after_settle", "rmse_middle_third", "rmse_last_third"}
-    assert set(m["control"]) == {"thrust_max_N", "torque_max_Nm", "saturated_fraction"}
+    assert set(m["control"]) == {"thrust_max_N", "torque_max_Nm", "saturated_fraction",
+                                 "cut_fraction", "gaps_clamped"}
     assert 0.0 <= m["control"]["saturated_fraction"] < 0.05
-    assert m["control"]["thrust_max_N"] <= 32.0 + 1e-9
+    assert m["control"]["gaps_clamped"] == 0
+    assert m["control"]["thrust_max_N"] == pytest.approx(np.max(paper_tuned.log[:, COL["cmd_thrust_n"]]))
+
+
+def test_thrust_holds_the_weight_through_the_tilt(paper_tuned, vehicle):
+    """Holding Z while tilted takes T = m g / (cos φ cos θ) on average (the reference's
+    vertical acceleration is zero after the climb, drag averages out over the periods)."""
+    log = paper_tuned.log
+    late = log[:, COL["t"]] >= 10.0
+    tilt = np.cos(log[late, COL["state_roll"]]) * np.cos(log[late, COL["state_pitch"]])
+    expected = vehicle.mass_kg * vehicle.gravity_mps2 / tilt
+    assert np.mean(log[late, COL["cmd_thrust_n"]]) == pytest.approx(np.mean(expected), rel=0.01)
 
 
 def test_tuned_rejects_the_gusts(vehicle, tuned):

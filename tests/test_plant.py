@@ -167,3 +167,32 @@ def test_a_constant_force_accelerates_the_plant_as_f_over_m():
         p.step()
     assert p.x[3] == pytest.approx(0.9 / V.mass_kg * 1.0, rel=1e-9)          # v = F t / m
     assert p.x[0] == pytest.approx(0.5 * 0.9 / V.mass_kg * 1.0 ** 2, rel=1e-9)
+
+
+def _imu(plant):
+    """HIGHRES_IMU's accelerations as the SITL encodes them [m/s², FRD]."""
+    from mavlink_bridge.link import codec, mavlink2
+    from sitl_plant.streams import Telemetry
+    tel = Telemetry(plant, None, None, (47.0, 8.0, 400.0), None)
+    (msg,) = tel.messages(codec(1, 1), mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU)
+    return msg.xacc, msg.yacc, msg.zacc
+
+
+def test_highres_imu_reads_minus_g_at_rest_on_the_ground_and_thrust_over_m_in_the_air():
+    """An accelerometer reads specific force: at rest on the ground the ground's reaction
+    holds the vehicle, so the body z reads −g (FRD, down positive), whatever the rotors do
+    below the weight; in the air, level and still, it reads −T/m: −g again at hover thrust,
+    and 0 in free fall (rotors at their minimum, 0 N)."""
+    p = Plant(V)
+    p.command_wrench(0.5 * V.mass_kg * V.gravity_mps2, ZERO)
+    for _ in range(200):
+        p.step()
+    assert p.landed
+    assert _imu(p) == pytest.approx((0.0, 0.0, -V.gravity_mps2), abs=1e-9)
+    air = Plant(V)
+    air.x[2] = -5.0
+    air.landed = False
+    assert V.motor_thrust_min_n == 0.0 and _imu(air) == pytest.approx(ZERO, abs=1e-9)
+    air.motors = [V.mass_kg * V.gravity_mps2 / 4.0] * 4       # motors at hover thrust
+    air.command_wrench(V.mass_kg * V.gravity_mps2, ZERO)
+    assert _imu(air) == pytest.approx((0.0, 0.0, -V.gravity_mps2), abs=1e-9)

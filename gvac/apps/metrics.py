@@ -22,6 +22,8 @@ LOG_COLUMNS = (
     + [f"{k}_{c}" for c in CHANNELS for k in ("v1", "v2", "zeta1", "zeta2", "theta_hat", "eps_hat")]
     + ["delta", "saturated"]
     + [f"sat_{c}" for c in CHANNELS]
+    + [f"cut_{c}" for c in CHANNELS]
+    + ["gaps_clamped"]
 )
 
 
@@ -37,6 +39,8 @@ def log_row(t, ref, true_state, cmd, status) -> list[float]:
         row += [c.v1, c.v2, c.zeta1, c.zeta2, c.theta_hat, c.eps_hat]
     row += [status.delta, 1.0 if status.saturated else 0.0]
     row += [1.0 if c.saturated else 0.0 for c in status.channels]
+    row += [1.0 if x else 0.0 for x in status.cut]
+    row.append(float(status.gaps_clamped))
     return row
 
 
@@ -69,6 +73,8 @@ def compute_metrics(log: np.ndarray, *, duration_s: float, settle_after_s: float
             "thrust_max_N": float(np.max(log[:, col["cmd_thrust_n"]])),
             "torque_max_Nm": float(np.max(np.abs(tq))),
             "saturated_fraction": float(np.mean(log[:, col["saturated"]])),
+            "cut_fraction": float(np.mean(np.max(log[:, [col[f"cut_{c}"] for c in CHANNELS]], axis=1))),
+            "gaps_clamped": int(log[-1, col["gaps_clamped"]]) if len(log) else 0,
         },
     }
 

@@ -4,6 +4,10 @@ Step order at each physics step k (t = k·dt): if a control sample falls on k, t
 measure, the controller computes a command from that sample and the reference at t, and the
 command is queued for t + latency; queued commands due by t are applied to the mixer; the
 plant steps. Errors in the log are taken from the true state.
+
+GVAC is told, with each sample, what the mixer delivered of its previous command (the
+mixer's yaw-first cut and collective shift, ``Plant.mix``); on the rates path, the thrust
+the mixer delivered at the last physics step.
 """
 from __future__ import annotations
 
@@ -15,9 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from flight_common.px4_loops import Px4Gains, RateLoop
+from flight_common.types import DeliveredWrench
 from flight_common.vehicle import VehicleParams
 from sitl_plant.plant import Plant
 
+from ..law.controller import QuadrotorController
 from ..law.params import vehicle_model
 from ..law.registry import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
@@ -61,6 +67,8 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     ctrl = make_controller(controller, vehicle_model(vehicle), output)
     rate_loop = RateLoop(Px4Gains(), plant.vehicle) if output == "rates" else None
     current = None
+    feedback = isinstance(ctrl, QuadrotorController)
+    delivered = None
     n_steps = int(round(scenario.duration_s * phys_hz))
     dt = 1.0 / phys_hz
     latency = scenario.latency_s
@@ -77,7 +85,15 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
         if k % ratio == 0:
             meas = plant.measure()
             ref = reference_at(scenario.reference, t)
-            cmd, status = ctrl.update(meas, ref)
+            if feedback:
+                if rate_loop is not None and current is not None:
+                    delivered = DeliveredWrench(plant.output.thrust_n, plant.output.torque_frd_nm)
+                cmd, status = ctrl.update(meas, ref, delivered)
+                if rate_loop is None:
+                    mixed = plant.mix(cmd.thrust_n, cmd.torque_frd_nm)
+                    delivered = DeliveredWrench(mixed.thrust_n, mixed.torque_frd_nm)
+            else:
+                cmd, status = ctrl.update(meas, ref)
             rows.append(log_row(t, ref, plant.true_state(), cmd, status))
             pending.append((t + latency - 0.5 * dt, cmd))
         while pending and pending[0][0] <= t:

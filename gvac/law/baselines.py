@@ -38,7 +38,6 @@ class PidParams:
     z_int_lim_mps2: float = param(5.0, "m/s²", 0.0, doc="climb-rate integrator limit")
     rate_feedforward: bool = param(True, doc="add the reference's body rates to the rate setpoint")
     max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True)
-    nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True)
     dt_max_s: float = param(0.05, "s", 0.0, lo_open=True)
 
 
@@ -78,7 +77,7 @@ class PidController:
         self.rate = RateController(self.gains)
         self.z_int = 0.0
         self.prev_vz_err: float | None = None
-        self.clock = StepClock(self.p.nominal_dt_s, self.p.dt_max_s)
+        self.clock = StepClock(self.p.dt_max_s)
 
     def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
         p, model = self.p, self.model
@@ -145,7 +144,7 @@ class GeometricController:
         self.reset()
 
     def reset(self) -> None:
-        self.clock = StepClock(0.004, 0.05)
+        self.clock = StepClock(0.05)
 
     def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
         p, model = self.p, self.model

@@ -9,14 +9,17 @@ import math
 from dataclasses import dataclass
 
 from flight_common import frames
-from flight_common.types import VehicleState
+from flight_common.types import DeliveredWrench, VehicleState
 
 from .adaptive import delta_schedule
-from .channel import Channel, ChannelStatus
+from .channel import Channel, ChannelStatus, clip_control
 from .params import ControllerParams, VehicleModel
 from .stepclock import StepClock
 
 CHANNELS = ("z", "roll", "pitch", "yaw")
+# a delivered control further than this share of its range from the law's own (limited) one
+# counts as cut by the vehicle; float32 on the wire is ~1e-7 of the range
+CUT_TOLERANCE = 1e-5
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,10 @@ class ControllerStatus:
     time_s: float          # controller time (since the first update) [s]
     delta: float
     channels: tuple[ChannelStatus, ChannelStatus, ChannelStatus, ChannelStatus]
+    # per channel: the vehicle did not deliver the previous step's command (beyond the
+    # law's own limit), known from the ``delivered`` given with this step
+    cut: tuple[bool, bool, bool, bool] = (False, False, False, False)
+    gaps_clamped: int = 0  # state stamps so far further apart than dt_max_s
 
     @property
     def saturated(self) -> bool:
@@ -56,14 +63,21 @@ class QuadrotorController:
     """GVAC on the SPEC §1 channel model.
 
     b_1 = cosφcosθ/m (guarded at ``max_tilt_rad``), b_2..4 = 1/J, k_1 = −g; Euler rates from
-    the body rates by the ZYX kinematics; yaw error wrapped to (−π, π]. Thrust is limited to
-    [thrust_min, thrust_max] and torques to ±torque_max of the vehicle model.
+    the body rates by the ZYX kinematics (1/cos θ guarded at the same tilt); yaw error
+    wrapped to (−π, π]. Thrust is limited to [thrust_min, thrust_max] and torques to
+    ±torque_max of the vehicle model. With ``feedforward: rigid_body`` the torques are
+    τ = J W⁻¹(ν − k), k = Ẇω − W J⁻¹(ω × Jω) (SPEC §1); without, τ_i = J_i ν_i (k = 0).
+
+    Each ``update`` first integrates the controller's states over the interval since the
+    previous state (the one the previous command was held for, with what the vehicle
+    delivered of it when ``delivered`` is given), then computes the new command.
     """
 
     def __init__(self, params: ControllerParams, model: VehicleModel, output: str = "torque"):
         """``output``: "torque" (thrust and torques are applied) or "rates" (thrust and the
         attitude virtual controls are applied; an autopilot's rate loop makes the torques, so
-        the attitude channels' own u is computed for the log only and never saturates)."""
+        the attitude channels' second step is computed for the log only: its u is never
+        applied, so ζ2, Θ̂ and ε̂ of those channels are not integrated)."""
         if output not in ("torque", "rates"):
             raise ValueError(f"output must be torque or rates, got {output!r}")
         self.params = params
@@ -72,39 +86,101 @@ class QuadrotorController:
         self.channels = (Channel(params.altitude), Channel(params.roll), Channel(params.pitch),
                          Channel(params.yaw, wrap=True))
         self._cos_min = math.cos(params.max_tilt_rad)
+        self._ff = params.feedforward == "rigid_body"
+        tq = model.torque_max_nm
+        self._range = (model.thrust_max_n - model.thrust_min_n, 2 * tq[0], 2 * tq[1], 2 * tq[2])
         self.reset()
 
     def reset(self) -> None:
         for c in self.channels:
             c.reset()
-        self.clock = StepClock(self.params.nominal_dt_s, self.params.dt_max_s)
+        self.clock = StepClock(self.params.dt_max_s)
+        self._held: tuple | None = None
 
-    def update(self, state: VehicleState, ref: Reference) -> tuple[Command, ControllerStatus]:
+    def update(self, state: VehicleState, ref: Reference,
+               delivered: DeliveredWrench | None = None) -> tuple[Command, ControllerStatus]:
+        """The command for ``state`` (its stamp is the controller's time) and ``ref``.
+        ``delivered``: what the vehicle made of the previous command (None: all of it, up to
+        the law's own limits). Only the torque path compares torques; thrust on both."""
         p, model = self.params, self.model
         t, dt = self.clock.tick(state.time_s)
+        cut = self._advance(dt, delivered)
         delta = delta_schedule(p.delta, t)
 
         roll, pitch, yaw = frames.quat_to_euler(state.q_ned_frd)
-        rates = frames.body_to_euler_rates(roll, pitch, state.omega_frd_radps)
+        omega = state.omega_frd_radps
+        rates = frames.body_to_euler_rates(roll, pitch, omega, self._cos_min)
         alt, alt_rate = frames.ned_to_altitude(state.p_ned_m[2], state.v_ned_mps[2])
         cc = max(math.cos(roll) * math.cos(pitch), self._cos_min)
         ch_z, ch_r, ch_p, ch_y = self.channels
-        tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
-        sz = ch_z.update(alt, alt_rate, ref.altitude_m, ref.altitude_rate_mps, cc / model.mass_kg,
-                         -model.gravity_mps2, delta, dt, model.thrust_min_n, model.thrust_max_n)
         e, ed = ref.euler_rad, ref.euler_rate_radps
+        nu_z = ch_z.command(alt, alt_rate, ref.altitude_m, ref.altitude_rate_mps, delta)
+        nu = (ch_r.command(roll, rates[0], e[0], ed[0], delta),
+              ch_p.command(pitch, rates[1], e[1], ed[1], delta),
+              ch_y.command(yaw, rates[2], e[2], ed[2], delta))
+        b_z = cc / model.mass_kg
+        u_z = (nu_z + model.gravity_mps2) / b_z                  # k_1 = −g
         j = model.inertia_kgm2
-        sr = ch_r.update(roll, rates[0], e[0], ed[0], 1.0 / j[0], 0.0, delta, dt, -tq[0], tq[0])
-        sp = ch_p.update(pitch, rates[1], e[1], ed[1], 1.0 / j[1], 0.0, delta, dt, -tq[1], tq[1])
-        sy = ch_y.update(yaw, rates[2], e[2], ed[2], 1.0 / j[2], 0.0, delta, dt, -tq[2], tq[2])
+        if self._ff:
+            tau = rigid_body_torque(roll, pitch, rates, omega, nu, j)
+        else:
+            tau = (j[0] * nu[0], j[1] * nu[1], j[2] * nu[2])     # b_i = 1/J_i, k_i = 0
+        tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
+        u = (u_z, *tau)
+        lo = (model.thrust_min_n, -tq[0], -tq[1], -tq[2])
+        hi = (model.thrust_max_n, tq[0], tq[1], tq[2])
+        u_sat = tuple(clip_control(a, l, h) for a, l, h in zip(u, lo, hi))
+        self._held = (u, u_sat, b_z, roll, pitch)
+        st = tuple(ch.status(a, b, a != b) for ch, a, b in zip(self.channels, u, u_sat))
         body_rates = frames.euler_rates_to_body(roll, pitch, (
-            self._limited_alpha(ch_r, sr), self._limited_alpha(ch_p, sp), self._limited_alpha(ch_y, sy)))
-        cmd = Command(state.time_s, sz.u_sat, (sr.u_sat, sp.u_sat, sy.u_sat), body_rates)
-        return cmd, ControllerStatus(t, delta, (sz, sr, sp, sy))
+            self._rate_setpoint(ch_r), self._rate_setpoint(ch_p), self._rate_setpoint(ch_y)))
+        cmd = Command(state.time_s, u_sat[0], (u_sat[1], u_sat[2], u_sat[3]), body_rates)
+        return cmd, ControllerStatus(t, delta, st, cut, self.clock.gaps_clamped)
+
+    def _advance(self, dt: float, delivered: DeliveredWrench | None) -> tuple[bool, ...]:
+        """Integrate the previous step over ``dt``; per channel, whether the vehicle cut it."""
+        cut = [False, False, False, False]
+        if self._held is None or not dt > 0.0:
+            return tuple(cut)
+        u, u_sat, b_z, roll, pitch = self._held
+        applied = list(u_sat)
+        torque_path = self.output == "torque"
+        if delivered is not None:
+            d = (delivered.thrust_n, *delivered.torque_frd_nm)
+            for i in range(4 if torque_path else 1):
+                if abs(d[i] - u_sat[i]) > CUT_TOLERANCE * self._range[i]:
+                    applied[i], cut[i] = d[i], True
+        # the acceleration each channel did not get, in its x2 units per second
+        excess_z = b_z * (applied[0] - u[0])
+        d_tau = tuple(a - b for a, b in zip(applied[1:], u[1:]))
+        j = self.model.inertia_kgm2
+        d_acc = tuple(x / ji for x, ji in zip(d_tau, j))
+        if self._ff:                                    # the i-th row of W J⁻¹ (τ_sat − τ)
+            excess = frames.body_to_euler_rates(roll, pitch, d_acc, self._cos_min)
+        else:
+            excess = d_acc
+        ch_z, *att = self.channels
+        ch_z.advance(dt, excess_z, freeze=excess_z != 0.0)
+        for ch, x in zip(att, excess):
+            ch.advance(dt, x, freeze=x != 0.0, second_step=torque_path)
+        return tuple(cut)
 
     @staticmethod
-    def _limited_alpha(ch: Channel, s: ChannelStatus) -> float:
-        """The Euler-rate setpoint of the rates output: α (limited), plus the lead term."""
+    def _rate_setpoint(ch: Channel) -> float:
+        """The Euler-rate setpoint of the rates output: α plus the lead term, with α and ẋ_c
+        of the same instant (the start of the step), limited."""
         lim = ch.p.alpha_limit
-        a = s.alpha + ch.p.rate_lead_s * ch.filter.x_c_dot if ch.p.rate_lead_s else s.alpha
+        a = ch.alpha + ch.p.rate_lead_s * ch.x_c_dot if ch.p.rate_lead_s else ch.alpha
         return min(max(a, -lim), lim)
+
+
+def rigid_body_torque(roll: float, pitch: float, euler_rates, omega_frd, nu, inertia):
+    """τ = J W⁻¹(ν − k) with k = Ẇω − W J⁻¹(ω × Jω) (SPEC §1): the body torques [N·m] that
+    give the Euler accelerations ν [rad/s²] on a rigid body of inertia diag(J) [kg·m²] at
+    attitude (φ, θ) with Euler rates Θ̇ and body rates ω. Written as
+    τ = J(W⁻¹ν + (dW⁻¹/dt)Θ̇) + ω × Jω, since W⁻¹Ẇω = −(dW⁻¹/dt)Θ̇."""
+    _, dw = frames.euler_motion_to_body((roll, pitch, 0.0), euler_rates, nu)
+    p, q, r = omega_frd
+    jx, jy, jz = inertia
+    gyro = (q * jz * r - r * jy * q, r * jx * p - p * jz * r, p * jy * q - q * jx * p)
+    return (jx * dw[0] + gyro[0], jy * dw[1] + gyro[1], jz * dw[2] + gyro[2])

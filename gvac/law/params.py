@@ -8,6 +8,7 @@ from flight_common.params import param
 from flight_common.vehicle import VehicleParams
 
 GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
+FEEDFORWARDS = ("none", "rigid_body")
 INF = math.inf
 
 
@@ -85,8 +86,15 @@ class ControllerParams:
     max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True,
                                 doc="b_1 = cosφcosθ/m is evaluated at no more than this tilt")
     dt_max_s: float = param(0.05, "s", 0.0, lo_open=True,
-                            doc="longest step integrated at once (a longer gap is clamped)")
-    nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True, doc="step of the first update")
+                            doc="longest step integrated at once (a longer gap is clamped "
+                                "and counted)")
+    feedforward: str = param("none", doc="known drift of the attitude channels: none (k = 0, "
+                                         "the article's reading) or rigid_body (SPEC §1)")
+
+    def __post_init__(self):
+        if self.feedforward not in FEEDFORWARDS:
+            raise ValueError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, "
+                             f"got {self.feedforward!r}")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,140 @@
+"""How the controller steps through time and what it is told (issue 12): the interval each
+command is held, gaps, the rates path, the Euler-rate guard, and the vehicle's cut."""
+import math
+
+import pytest
+
+from flight_common import frames
+from flight_common.types import VehicleState
+from gvac.apps import config
+from gvac.law.channel import Channel
+from gvac.law.controller import QuadrotorController, Reference
+from gvac.law.filter import CommandFilter
+from gvac.law.params import vehicle_model
+
+REF = Reference(0.7, 0.0, (0.1, -0.05, 0.2), (0.2, 0.1, -0.3))
+
+
+def state(t, euler=(0.02, 0.01, -0.03), omega=(0.3, -0.2, 0.1), z_ned=-0.5, vz=0.1):
+    return VehicleState(t, (0.0, 0.0, z_ned), (0.0, 0.0, vz), frames.euler_to_quat(*euler), omega)
+
+
+@pytest.fixture
+def model(vehicle):
+    return vehicle_model(vehicle)
+
+
+def test_the_first_update_integrates_nothing_and_the_second_the_interval_since(tuned, model):
+    """No previous stamp: nothing has been held yet, whatever the control rate. The next
+    update integrates exactly the 1 ms since (a 1 kHz loop), as one channel stepped alone."""
+    ctrl = QuadrotorController(tuned, model)
+    _, s0 = ctrl.update(state(5.0), REF)
+    for ch in ctrl.channels:
+        assert (ch.filter.q1, ch.filter.q2, ch.zeta1, ch.zeta2, ch.theta_hat, ch.eps_hat) == (0.0,) * 6
+    ctrl.update(state(5.001), REF)
+    alone = Channel(tuned.roll)
+    roll, pitch, _ = frames.quat_to_euler(state(5.0).q_ned_frd)
+    rates = frames.body_to_euler_rates(roll, pitch, state(5.0).omega_frd_radps)
+    alone.update(roll, rates[0], REF.euler_rad[0], REF.euler_rate_radps[0], 1.0 / model.inertia_kgm2[0],
+                 0.0, s0.delta, 1e-3, -model.torque_max_nm[0], model.torque_max_nm[0])
+    ch = ctrl.channels[1]
+    assert (ch.filter.q1, ch.filter.q2, ch.zeta1, ch.zeta2, ch.theta_hat, ch.eps_hat) == pytest.approx(
+        (alone.filter.q1, alone.filter.q2, alone.zeta1, alone.zeta2, alone.theta_hat, alone.eps_hat), rel=1e-9)
+    f = CommandFilter(tuned.roll.omega_n, tuned.roll.eta, tuned.roll.alpha_limit)
+    f.step(s0.channels[1].alpha, 1e-3)
+    assert ch.filter.q1 == pytest.approx(f.q1, rel=1e-9) and ch.filter.q1 != 0.0
+
+
+def test_long_gaps_are_clamped_counted_and_reported(tuned, model):
+    ctrl = QuadrotorController(tuned, model)
+    stamps = (0.0, 0.004, 0.5, 0.504, 0.504, 1.2)
+    for t in stamps:
+        _, st = ctrl.update(state(t), REF)
+    assert st.gaps_clamped == 2
+    assert ctrl.clock.time_clamped_s == pytest.approx((0.496 - 0.05) + (0.696 - 0.05), abs=1e-12)
+
+
+def test_rates_path_integrates_no_second_step_for_the_attitude(tuned, model):
+    """On the rates path the attitude channels' u is never applied: their ζ2, Θ̂ and ε̂
+    must not move; the altitude channel's (applied) still do, and ζ1 and the filter too."""
+    ctrl = QuadrotorController(tuned, model, output="rates")
+    for k in range(50):
+        ctrl.update(state(0.004 * k), REF)
+    z, *att = ctrl.channels
+    for ch in att:
+        assert (ch.zeta2, ch.theta_hat, ch.eps_hat) == (0.0, 0.0, 0.0)
+        assert ch.zeta1 != 0.0 and ch.filter.q1 != 0.0
+    assert z.zeta2 != 0.0 and z.eps_hat > 0.0
+
+
+def test_rate_setpoint_lead_uses_the_filter_rate_of_alphas_own_instant(model):
+    """Setpoint = clip(α_k + T·ẋ_c(t_k)): ẋ_c of the same instant as α, which is the filter
+    fed with α_0 … α_{k−1} (replayed here in a filter of its own)."""
+    p = config.load("controller", "tuned-rates")
+    ctrl = QuadrotorController(p, model, output="rates")
+    replay = CommandFilter(p.roll.omega_n, p.roll.eta, p.roll.alpha_limit)
+    dt = 0.004
+    for k in range(30):
+        st = state(dt * k, omega=(0.3 * math.sin(k), -0.2, 0.1))
+        cmd, s = ctrl.update(st, REF)
+        if k > 0:
+            replay.step(alpha_prev, dt)
+        alpha_prev = s.channels[1].alpha
+        roll, pitch, _ = frames.quat_to_euler(st.q_ned_frd)
+        sp = [min(max(c.alpha + ch.rate_lead_s * f, -ch.alpha_limit), ch.alpha_limit)
+              for c, ch, f in zip(s.channels[1:], (p.roll, p.pitch, p.yaw),
+                                  (replay.x_c_dot, ctrl.channels[2].filter.x_c_dot,
+                                   ctrl.channels[3].filter.x_c_dot))]
+        expected = frames.euler_rates_to_body(roll, pitch, sp)
+        assert cmd.rates_frd_radps[0] == pytest.approx(expected[0], abs=1e-12), k
+
+
+def test_euler_rates_stay_bounded_at_the_gimbal_lock(tuned, model):
+    """At θ → π/2, 1/cos θ is guarded at the controller's tilt guard: the Euler rates the
+    channels see are at most (|p| + |q| + |r|)/cos(max_tilt_rad)."""
+    omega = (0.3, -0.2, 0.1)
+    bound = sum(abs(w) for w in omega) / math.cos(tuned.max_tilt_rad)
+    ctrl = QuadrotorController(tuned, model)
+    _, st = ctrl.update(state(0.0, euler=(0.3, math.pi / 2 - 1e-9, 0.1), omega=omega), REF)
+    for c in st.channels[1:]:
+        assert abs(c.z2 - 0.0) <= bound          # x_c = 0 on the first step: z2 = x2
+        assert math.isfinite(c.u)
+    assert all(math.isfinite(v) for v in frames.body_to_euler_rates(0.0, math.pi / 2, omega))
+
+
+def test_a_cut_reported_by_the_vehicle_freezes_that_channel_and_enters_its_zeta2(tuned, model):
+    """The vehicle delivered no yaw torque of the previous command: the yaw channel's Θ̂,
+    ε̂ do not move and ζ2 takes dt·b·(0 − u) on top of its own drive; every other channel,
+    delivered in full, steps exactly as without the report."""
+    from flight_common.types import DeliveredWrench
+    a, b = QuadrotorController(tuned, model), QuadrotorController(tuned, model)
+    dt = 0.004
+    near = dict(euler=(0.1, -0.05, 0.198), omega=frames.euler_rates_to_body(0.1, -0.05, (0.2, 0.1, -0.3)))
+    for k in range(20):
+        ca, sa = a.update(state(dt * k, **near), REF)
+        b.update(state(dt * k, **near), REF)
+    yaw_a = a.channels[3]
+    th0, ep0, z20 = yaw_a.theta_hat, yaw_a.eps_hat, yaw_a.zeta2
+    u_yaw = sa.channels[3].u
+    assert 0.0 < abs(u_yaw) < model.torque_max_nm[2]          # not clipped by the law itself
+    cut = DeliveredWrench(ca.thrust_n, (*ca.torque_frd_nm[:2], 0.0))
+    _, s_cut = a.update(state(dt * 20, **near), REF, cut)
+    _, s_ok = b.update(state(dt * 20, **near), REF, DeliveredWrench(ca.thrust_n, ca.torque_frd_nm))
+    assert s_cut.cut == (False, False, False, True) and s_ok.cut == (False,) * 4
+    assert (yaw_a.theta_hat, yaw_a.eps_hat) == (th0, ep0)
+    assert b.channels[3].eps_hat != ep0
+    excess = (0.0 - u_yaw) / model.inertia_kgm2[2]
+    assert yaw_a.zeta2 - b.channels[3].zeta2 == pytest.approx(dt * excess, rel=1e-9)
+    for i in range(3):
+        ca_, cb_ = a.channels[i], b.channels[i]
+        assert (ca_.zeta2, ca_.theta_hat, ca_.eps_hat) == (cb_.zeta2, cb_.theta_hat, cb_.eps_hat)
+    assert yaw_a.zeta2 != z20
+
+
+def test_a_delivery_within_float32_of_the_command_is_no_cut(tuned, model):
+    from flight_common.types import DeliveredWrench
+    ctrl = QuadrotorController(tuned, model)
+    cmd, _ = ctrl.update(state(0.0), REF)
+    f32 = DeliveredWrench(cmd.thrust_n * (1 + 1e-7), tuple(x * (1 - 1e-7) for x in cmd.torque_frd_nm))
+    _, st = ctrl.update(state(0.004), REF, f32)
+    assert st.cut == (False,) * 4
