@@ -75,3 +75,14 @@ class VehicleParams:
         """A copy with mass and inertia scaled (parameter-mismatch scenarios)."""
         return replace(self, mass_kg=self.mass_kg * mass_scale,
                        inertia_kgm2=tuple(j * s for j, s in zip(self.inertia_kgm2, inertia_scale)))
+
+
+def rotor_wrench(v: VehicleParams, rotor_thrust_n) -> tuple[float, tuple[float, float, float]]:
+    """Rotor thrusts [N] (PX4 order) → collective thrust [N] and body torques FRD [N·m] of the
+    quad-x layout above: what a known mixer's outputs deliver."""
+    a, k = v.arm_projection_m, v.yaw_moment_coeff_m
+    t = tuple(float(x) for x in rotor_thrust_n)
+    return (sum(t), (a * sum(s * x for s, x in zip(ROLL_SIGN, t)),
+                     a * sum(s * x for s, x in zip(PITCH_SIGN, t)),
+                     k * sum(s * x for s, x in zip(YAW_SIGN, t))))
+

@@ -188,3 +188,36 @@ def decode_attitude_target(msg, lim: Limits) -> RateSetpoint | AttitudeSetpoint:
         raise InvalidMessage(f"SET_ATTITUDE_TARGET.q not a unit quaternion (|q| = {n:.4f})")
     yaw_ff = 0.0 if msg.type_mask & ATT_IGNORE_YAW_RATE else msg.body_yaw_rate
     return AttitudeSetpoint(t, thrust, tuple(v / n for v in msg.q), yaw_ff)
+
+
+# motor outputs as PX4 reports them: PWM [µs], 1000 at zero thrust, 2000 at the rotor maximum;
+# 900 (below the range) while disarmed
+PWM_MIN_US, PWM_MAX_US, PWM_DISARMED_US = 1000.0, 2000.0, 900.0
+
+
+def thrust_to_pwm(rotor_thrust_n: float, rotor_thrust_max_n: float) -> float:
+    return PWM_MIN_US + (PWM_MAX_US - PWM_MIN_US) * rotor_thrust_n / rotor_thrust_max_n
+
+
+def pwm_to_thrust(pwm_us: float, rotor_thrust_max_n: float) -> float:
+    return (pwm_us - PWM_MIN_US) / (PWM_MAX_US - PWM_MIN_US) * rotor_thrust_max_n
+
+
+def encode_actuator_outputs(mav, time_s: float, rotor_thrust_n, rotor_thrust_max_n: float,
+                            armed: bool = True):
+    """ACTUATOR_OUTPUT_STATUS: the four motor outputs as float PWM [µs] (not rounded to the
+    µs as SERVO_OUTPUT_RAW is), active mask 0b1111."""
+    out = [thrust_to_pwm(t, rotor_thrust_max_n) if armed else PWM_DISARMED_US for t in rotor_thrust_n]
+    return mav.actuator_output_status_encode(int(round(time_s * 1e6)), 0b1111, out + [0.0] * 28)
+
+
+def decode_actuator_outputs(msg, rotor_thrust_max_n: float) -> tuple[float, tuple[float, float, float, float]]:
+    """ACTUATOR_OUTPUT_STATUS → (stamp [s], the four rotor thrust commands [N]); raises
+    InvalidMessage when a motor output is not finite or outside the PWM range (disarmed)."""
+    pwm = tuple(msg.actuator[:4])
+    _finite("actuator", *pwm)
+    if msg.active & 0b1111 != 0b1111 or any(not PWM_MIN_US - 1e-3 <= x <= PWM_MAX_US + 1e-3 for x in pwm):
+        raise InvalidMessage(f"actuator: motor outputs {pwm} are not four active PWM in "
+                             f"[{PWM_MIN_US:.0f}, {PWM_MAX_US:.0f}] µs")
+    return msg.time_usec * 1e-6, tuple(pwm_to_thrust(x, rotor_thrust_max_n) for x in pwm)
+

@@ -6,7 +6,7 @@ import math
 
 from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
-from mavlink_bridge.messages import Limits, encode_state, px4_custom_mode
+from mavlink_bridge.messages import Limits, encode_actuator_outputs, encode_state, px4_custom_mode, thrust_to_pwm
 
 from .commander import Commander
 from .dynamics import derivative, rotor_wrench
@@ -21,6 +21,7 @@ OFFBOARD_STREAMS = {
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 5.0, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
     mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0, mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0,
 }
 GCS_STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 20.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
@@ -179,10 +180,14 @@ class Telemetry:
                                                frames.normalize_thrust(ob.applied_thrust,
                                                                        self.limits.thrust_max_n))]
         if mid == mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
-            pwm = [int(1000 + 1000 * t / p.vehicle.motor_thrust_max_n) if self.commander.armed else 900
-                   for t in p.motors]
+            # the motor commands, as PX4 reports its outputs (not the rotors' lagged thrust)
+            pwm = [int(round(thrust_to_pwm(t, p.vehicle.motor_thrust_max_n))) if self.commander.armed else 900
+                   for t in p.motor_cmd]
             return [mav.servo_output_raw_encode(int(p.t * 1e6) & 0xFFFFFFFF, 0, *pwm, *([0] * 4),
                                                 *([0] * 8))]
+        if mid == mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
+            return [encode_actuator_outputs(mav, p.t, p.motor_cmd, p.vehicle.motor_thrust_max_n,
+                                            self.commander.armed)]
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET

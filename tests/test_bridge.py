@@ -217,3 +217,20 @@ def test_split_frames_walks_a_datagram_without_decoding():
     setup_signing(signed, bytes(32))
     c = signed.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(signed)
     assert split_frames(c + a) == [(30, c), (0, a)]     # a signed frame is 13 bytes longer
+
+
+def test_actuator_outputs_round_trip_as_float_pwm_and_refuse_disarmed_outputs():
+    from mavlink_bridge.link import codec
+    from mavlink_bridge.messages import (InvalidMessage, decode_actuator_outputs,
+                                         encode_actuator_outputs)
+    mav = codec(1, 1)
+    rotors = (0.0, 2.5, 7.999, 8.0)
+    msg = encode_actuator_outputs(mav, 12.345, rotors, 8.0)
+    msg = mav.decode(bytearray(msg.pack(mav)))          # through the wire format (float32)
+    assert list(msg.actuator[:4]) == pytest.approx([1000.0, 1312.5, 1999.875, 2000.0], abs=1e-4)
+    stamp, back = decode_actuator_outputs(msg, 8.0)
+    assert stamp == pytest.approx(12.345, abs=1e-6)
+    assert back == pytest.approx(rotors, abs=1e-6)        # float32 PWM: µs/10⁴, not 1 µs
+    off = mav.decode(bytearray(encode_actuator_outputs(mav, 1.0, rotors, 8.0, armed=False).pack(mav)))
+    with pytest.raises(InvalidMessage, match="actuator"):
+        decode_actuator_outputs(off, 8.0)

@@ -138,3 +138,59 @@ def test_a_delivery_within_float32_of_the_command_is_no_cut(tuned, model):
     f32 = DeliveredWrench(cmd.thrust_n * (1 + 1e-7), tuple(x * (1 - 1e-7) for x in cmd.torque_frd_nm))
     _, st = ctrl.update(state(0.004), REF, f32)
     assert st.cut == (False,) * 4
+
+
+def test_rigid_body_feedforward_gives_the_asked_euler_accelerations(model):
+    """τ = J W⁻¹(ν − k) on the plant's own rigid body (sitl_plant.dynamics, an independent
+    path, its rotor-drag torque −d_a·ω set to 0 since the law's model has none): the Euler
+    accelerations it produces, by a central difference of W(Θ)ω along the motion, are the
+    ν asked for."""
+    from sitl_plant.dynamics import RigidBodyConstants, derivative
+    from gvac.law.controller import rigid_body_torque
+    from flight_common.vehicle import VehicleParams
+    c = RigidBodyConstants.from_params(VehicleParams())._replace(da=(0.0, 0.0, 0.0))
+    assert (c.jx, c.jy, c.jz) == tuple(model.inertia_kgm2)
+    euler, omega, nu = (0.4, -0.3, 0.7), (0.8, -0.5, 1.1), (1.5, -2.0, 0.6)
+    rates = frames.body_to_euler_rates(euler[0], euler[1], omega)
+    tau = rigid_body_torque(euler[0], euler[1], rates, omega, nu, model.inertia_kgm2)
+    x0 = [0.0, 0.0, -5.0, 0.0, 0.0, 0.0, *frames.euler_to_quat(*euler), *omega]
+
+    def euler_rates_after(h):
+        d = derivative(x0, (0.0, *tau), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), c)
+        x = [a + h * b for a, b in zip(x0, d)]
+        # second order in h: one midpoint step
+        d2 = derivative([a + 0.5 * h * b for a, b in zip(x0, d)], (0.0, *tau), (0.0,) * 3, (0.0,) * 3, c)
+        x = [a + h * b for a, b in zip(x0, d2)]
+        e = frames.quat_to_euler(frames.quat_normalize(tuple(x[6:10])))
+        return frames.body_to_euler_rates(e[0], e[1], x[10:13])
+    h = 1e-5
+    fd = [(a - b) / (2 * h) for a, b in zip(euler_rates_after(h), euler_rates_after(-h))]
+    assert fd == pytest.approx(nu, abs=1e-4)
+    # and with no coupling at all (level, at rest) it is J ν
+    assert rigid_body_torque(0.0, 0.0, (0.0,) * 3, (0.0,) * 3, nu, model.inertia_kgm2) == pytest.approx(
+        [j * n for j, n in zip(model.inertia_kgm2, nu)], abs=1e-15)
+
+
+def test_with_feedforward_a_yaw_cut_reaches_roll_through_w_j_inverse(model):
+    """SPEC §1: the excess each attitude channel sees is its row of W J⁻¹ (τ_delivered − τ):
+    pitched, a yaw torque that was not delivered is also roll acceleration not delivered."""
+    import dataclasses
+    from flight_common.types import DeliveredWrench
+    p = dataclasses.replace(config.load("controller", "tuned"), feedforward="rigid_body")
+    a, b = QuadrotorController(p, model), QuadrotorController(p, model)
+    euler = (0.1, 0.4, 0.2)
+    ref = Reference(0.7, 0.0, (0.1, 0.4, 0.21), (0.05, 0.05, 0.05))
+    st = state(0.0, euler=euler, omega=frames.euler_rates_to_body(euler[0], euler[1], ref.euler_rate_radps))
+    ca, sa = a.update(st, ref)
+    b.update(st, ref)
+    z2 = [ch.zeta2 for ch in a.channels]
+    u = sa.channels[3].u
+    assert abs(u) < model.torque_max_nm[2]
+    a.update(state(0.004, euler=euler), ref, DeliveredWrench(ca.thrust_n, (*ca.torque_frd_nm[:2], 0.0)))
+    b.update(state(0.004, euler=euler), ref, DeliveredWrench(ca.thrust_n, ca.torque_frd_nm))
+    d_acc = (0.0, 0.0, -u / model.inertia_kgm2[2])
+    row = frames.body_to_euler_rates(euler[0], euler[1], d_acc)
+    for i in (1, 2, 3):
+        assert a.channels[i].zeta2 - b.channels[i].zeta2 == pytest.approx(0.004 * row[i - 1], rel=1e-9)
+    assert abs(row[0]) > 0.1 * abs(row[2])       # roll sees a real share of it
+    assert z2 != [ch.zeta2 for ch in a.channels]

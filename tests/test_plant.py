@@ -196,3 +196,18 @@ def test_highres_imu_reads_minus_g_at_rest_on_the_ground_and_thrust_over_m_in_th
     air.motors = [V.mass_kg * V.gravity_mps2 / 4.0] * 4       # motors at hover thrust
     air.command_wrench(V.mass_kg * V.gravity_mps2, ZERO)
     assert _imu(air) == pytest.approx((0.0, 0.0, -V.gravity_mps2), abs=1e-9)
+
+
+def test_the_known_mixer_of_the_vehicle_file_rebuilds_the_plants_wrench():
+    """flight_common.vehicle.rotor_wrench (what the offboard process uses, from the vehicle
+    file) equals the plant's own (sitl_plant.dynamics), and after a saturating mix it shows
+    the cut: yaw given up first."""
+    from flight_common.vehicle import rotor_wrench as known
+    rotors = (3.1, 7.9, 0.4, 5.5)
+    T, tq = known(V, rotors)
+    assert (T, *tq) == pytest.approx(rotor_wrench(C, rotors), abs=1e-12)
+    p = Plant(V)
+    out = p.mix(31.0, (0.2, -0.1, 0.25))
+    T, tq = known(V, out.rotor_thrust_n)
+    assert out.mixer_saturated and tq[2] < 0.25 - 1e-3
+    assert (T, *tq) == pytest.approx((out.thrust_n, *out.torque_frd_nm), abs=1e-12)

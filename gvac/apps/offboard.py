@@ -24,11 +24,12 @@ import numpy as np
 
 from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, receive
 from mavlink_bridge.messages import (
-    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, bad_data_kind, encode_rate_setpoint,
-    encode_torque_setpoint, is_unknown_id, px4_mode_of)
-from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
-from flight_common.vehicle import VehicleParams
+    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, bad_data_kind, decode_actuator_outputs,
+    encode_rate_setpoint, encode_torque_setpoint, is_unknown_id, px4_mode_of)
+from flight_common.types import DeliveredWrench, RateSetpoint, TorqueSetpoint, VehicleState
+from flight_common.vehicle import VehicleParams, rotor_wrench
 
+from ..law.controller import QuadrotorController
 from ..law.params import vehicle_model
 from ..law.registry import AnyControllerParams, make_controller
 from .metrics import compute_metrics, log_row
@@ -36,7 +37,8 @@ from .scenario import ScenarioParams, reference_at
 
 # what this process reads; other telemetry is logged, not decoded
 WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
-                    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS})
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
 
@@ -89,6 +91,12 @@ class OffboardNode:
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
         # before any socket: this also rejects an unknown output
         self.ctrl = make_controller(controller, vehicle_model(vehicle), options.output)
+        self.vehicle = vehicle
+        # the vehicle's report of the last setpoint (torque path, GVAC): rebuilt from the
+        # motor outputs stamped after it, handed to the law with the next sample
+        self.feedback = options.output == "torque" and isinstance(self.ctrl, QuadrotorController)
+        self.delivered: DeliveredWrench | None = None
+        self.last_setpoint_stamp = -math.inf
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)
@@ -146,6 +154,18 @@ class OffboardNode:
             msg = encode_rate_setpoint(self.conn.mav, sp, self.limits, self.target)
         self.conn.mav.send(msg)
         self.last_setpoint = msg
+        self.last_setpoint_stamp = t_stamp
+        self.delivered = None
+
+    def take_outputs(self, msg) -> None:
+        """ACTUATOR_OUTPUT_STATUS: what the mixer made of the last setpoint, if it shows it."""
+        try:
+            stamp, rotors = decode_actuator_outputs(msg, self.vehicle.motor_thrust_max_n)
+        except InvalidMessage:
+            return                                     # disarmed or not the four motors
+        if stamp > self.last_setpoint_stamp:
+            thrust, torque = rotor_wrench(self.vehicle, rotors)
+            self.delivered = DeliveredWrench(thrust, torque)
 
     # ---------------------------------------------------------------- the flight
     def run(self) -> OffboardResult:
@@ -158,6 +178,10 @@ class OffboardNode:
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
         ]
+        if self.feedback:
+            pending.insert(0, _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                       [mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, period_us],
+                                       "stream ACTUATOR_OUTPUT_STATUS"))
         phase = "streams"
         prestream_from = None
         t_start = None
@@ -215,6 +239,10 @@ class OffboardNode:
                 if phase == "landing" and self.armed_seen and not self.autopilot_armed:
                     break
                 continue
+            if kind == "ACTUATOR_OUTPUT_STATUS":
+                if self.feedback:
+                    self.take_outputs(msg)
+                continue
             try:
                 state = self.assembler.add(msg)
             except InvalidMessage as e:
@@ -242,7 +270,10 @@ class OffboardNode:
                 ref = reference_at(scen.reference, min(t, scen.duration_s))
                 shifted = VehicleState(t, state.p_ned_m, state.v_ned_mps, state.q_ned_frd,
                                        state.omega_frd_radps)
-                c, status = self.ctrl.update(shifted, ref)
+                if self.feedback:
+                    c, status = self.ctrl.update(shifted, ref, self.delivered)
+                else:
+                    c, status = self.ctrl.update(shifted, ref)
                 self.send_setpoint(state.time_s, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
                 if phase == "flying":
                     self.rows.append(log_row(t, ref, shifted, c, status))

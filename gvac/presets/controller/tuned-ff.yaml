@@ -1,0 +1,15 @@
+# `tuned` with the rigid-body feed-forward of SPEC §1: the attitude torques are
+# τ = J W⁻¹(ν − k), k = Ẇω − W J⁻¹(ω × Jω), from the vehicle model the controller is told
+# (J and the Euler kinematics); only what the model misses stays in the unknown f_i.
+# With the coupling known, what is left of the attitude error is mostly ζ1, which settles
+# where l1·ζ1/δ balances the filter lag x_c − α: |z1| ≈ δ_min·|x_c − α|/l1. So l1 is raised
+# from 0.5 to 2 on the angles, as far as forward Euler of ζ1 allows down to 100 Hz: its
+# pole 1 − dt·l1/δ_min is 0.6 at 250 Hz and 0 (dead-beat) at 100 Hz; beyond, it rings.
+extends: tuned
+feedforward: rigid_body
+roll:
+  l1: 2.0
+pitch:
+  l1: 2.0
+yaw:
+  l1: 2.0
