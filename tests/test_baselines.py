@@ -23,7 +23,7 @@ COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 # the 1.26 rad/s sinusoids is poor; the geometric controller's exact model feed-forward makes
 # its attitude tracking the best here, while it has no integral action on altitude.
 BOUNDS = {
-    "pid": {"z": 0.04, "roll": 0.2, "pitch": 0.25, "yaw": 0.5},
+    "pid": {"z": 0.04, "roll": 0.2, "pitch": 0.25},
     "geometric": {"z": 0.015, "roll": 3e-4, "pitch": 3e-4, "yaw": 3e-4},
     "static": {"z": 1e-3, "roll": 5e-3, "pitch": 5e-3, "yaw": 5e-3},
     **{f"gvac-{t}": {"z": 1e-3, "roll": 5e-3, "pitch": 5e-3, "yaw": 5e-3}
@@ -39,6 +39,34 @@ def test_baseline_flies_the_article_scenario_within_its_bounds(vehicle, name):
     for c, bound in BOUNDS[name].items():
         assert np.max(np.abs(res.log[t >= 10.0, COL[f"err_{c}"]])) <= bound, c
     assert np.all(np.isfinite(res.log))
+
+
+def pid_yaw_error_amplitude(amplitude_rad: float, period_s: float) -> float:
+    """Steady-state yaw error amplitude of PX4's default cascade on this vehicle, linearised:
+    rate loop ṙ = b·(K_p + K_i/s)(r_sp − r) with b = τ_max,z/J_z (the gains act on
+    normalised torque), r_sp = ψ̇_d + k_ψ·(ψ_d − ψ) (reference rate feed-forward, MC_YAW_P),
+    so E/Ψ_d = s(1 − G)/(s + G·k_ψ), G the closed rate loop, at s = jω."""
+    model = vehicle_model(config.load("vehicle", "default"))
+    g = Px4Gains()
+    b = model.torque_max_nm[2] / model.inertia_kgm2[2]
+    s = 1j * 2.0 * math.pi / period_s
+    pi = b * (g.rate_p[2] + g.rate_i[2] / s)
+    G = pi / (s + pi)
+    return amplitude_rad * abs(s * (1.0 - G) / (s + G * g.yaw_p))
+
+
+def test_pid_yaw_lags_the_sinusoid_as_px4s_default_gains_predict(vehicle):
+    """PX4's default yaw-rate gains give this vehicle a slow yaw loop: on the article's
+    ±0.5 rad, 5 s sinusoid the linearised cascade leaves a 0.30 rad error amplitude. The
+    flown PID must not do better than 0.8× that (it is those gains), and must track at least
+    a part of the yaw: its error stays below 0.8× the 0.5 rad amplitude (a PID that never
+    yaws has 0.5 rad)."""
+    e_lin = pid_yaw_error_amplitude(0.5, 5.0)
+    assert 0.25 < e_lin < 0.35
+    res = simulate(vehicle, config.load("controller", "pid"), config.load("scenario", "paper"))
+    t = res.log[:, COL["t"]]
+    e = float(np.max(np.abs(res.log[t >= 10.0, COL["err_yaw"]])))
+    assert 0.8 * e_lin <= e <= 0.8 * 0.5
 
 
 def test_gain_type_presets_differ_only_in_the_gain():
@@ -87,13 +115,19 @@ def test_geometric_moment_is_the_inverse_dynamics_on_the_reference():
     model = vehicle_model(config.load("vehicle", "default"))
     geo = GeometricController(GeometricParams(), model)
     e, ed, edd = (0.3, -0.2, 0.5), (0.4, 0.1, -0.3), (-0.6, 0.2, 0.9)
-    W, dW = frames.euler_motion_to_body(e, ed, edd)
+    W = frames.euler_rates_to_body(e[0], e[1], ed)
+
+    def body_rates_at(h):              # Ω along η(t) = η + η̇t + ½η̈t², by W⁻¹ alone
+        eta = [a + b * h + 0.5 * c * h * h for a, b, c in zip(e, ed, edd)]
+        return frames.euler_rates_to_body(eta[0], eta[1], [b + c * h for b, c in zip(ed, edd)])
+    h = 1e-6
+    dW = [(a - b) / (2 * h) for a, b in zip(body_rates_at(h), body_rates_at(-h))]
     cmd, _ = geo.update(hover_state(euler=e, omega=W), Reference(0.7, 0.0, e, ed, 0.0, edd))
     J = model.inertia_kgm2
     JW = [j * w for j, w in zip(J, W)]
     expected = [j * d for j, d in zip(J, dW)]
     gyro = (W[1] * JW[2] - W[2] * JW[1], W[2] * JW[0] - W[0] * JW[2], W[0] * JW[1] - W[1] * JW[0])
-    assert cmd.torque_frd_nm == pytest.approx([a + b for a, b in zip(expected, gyro)], abs=1e-12)
+    assert cmd.torque_frd_nm == pytest.approx([a + b for a, b in zip(expected, gyro)], abs=1e-8)
     assert cmd.thrust_n == pytest.approx(model.mass_kg * model.gravity_mps2 / (math.cos(e[0]) * math.cos(e[1])))
 
 

@@ -90,13 +90,62 @@ def test_static_gains_p1_zero_run_through_the_same_code(vehicle, tuned):
         assert max_err_after(res, c) <= ANGLE_BOUND_RAD
 
 
-def test_paper_preset_does_not_track(vehicle):
-    """Recorded behaviour (README, "The paper preset"): with the article's ω_n = 1 the
-    filter lags α far beyond l1, the compensation cannot absorb it, and the attitude
-    errors stay as large as the reference itself (0.5 rad) instead of converging. The
-    flight stays finite: the thrust and torque limits hold it."""
-    res = simulate(vehicle, config.load("controller", "paper"), config.load("scenario", "paper"))
-    for c in ("roll", "pitch", "yaw"):
-        assert max_err_after(res, c) > 0.3
-    assert max_err_after(res, "z") > 0.1
+def _with_channels(p: ControllerParams, **kw) -> ControllerParams:
+    return dataclasses.replace(p, **{n: dataclasses.replace(getattr(p, n), **kw)
+                                     for n in ("altitude", "roll", "pitch", "yaw")})
+
+
+def _with_gains(p: ControllerParams, **kw) -> ControllerParams:
+    def chan(ch):
+        return dataclasses.replace(ch, **{g: dataclasses.replace(getattr(ch, g), **kw)
+                                          for g in ("gain_v1", "gain_zeta1", "gain_v2", "gain_zeta2")})
+    return dataclasses.replace(p, altitude=chan(p.altitude), roll=chan(p.roll), pitch=chan(p.pitch),
+                               yaw=chan(p.yaw))
+
+
+def test_paper_filter_lag_is_far_above_l1_on_the_channel_model():
+    """SPEC §5's mechanism, on the SPEC §1 roll channel (b = 1/J_x, k = f = d = 0, no
+    limits) under `paper`'s roll settings: with ω_n = 1 the filter output x_c lags α by
+    more than twice l1, so the compensation cannot hold ζ1 (ζ̇1 gets x_c − α, −l1·s_δ(ζ1)
+    takes off at most l1): ζ1 swallows the tracking error (z1 ≈ ζ1, v1 ≈ 0) and the error
+    stays as large as the 0.5 rad reference instead of converging. (SPEC expected a
+    divergence; sampled at 1 kHz it is a bounded swing of ±0.8 rad.)"""
+    from gvac.law.adaptive import delta_schedule
+    from gvac.law.channel import Channel
+    p = config.load("controller", "paper")
+    ch, jx, dt, w = Channel(p.roll), 0.03, 1e-3, 2.0 * np.pi / 5.0
+    x1 = x2 = 0.0
+    rows = []
+    for k in range(int(20.0 / dt)):
+        t = k * dt
+        s = ch.update(x1, x2, 0.5 * np.sin(w * t), 0.5 * w * np.cos(w * t), 1.0 / jx, 0.0,
+                      delta_schedule(p.delta, t), dt, -np.inf, np.inf)
+        rows.append((t, abs(s.x_c - s.alpha), s.z1, s.zeta1))
+        x2 += dt * s.u_sat / jx
+        x1 += dt * x2
+    t, lag, z1, zeta1 = np.array(rows).T
+    late = t >= 10.0
+    assert np.max(lag[late]) > 2.0 * p.roll.l1
+    assert np.max(np.abs(z1[late])) > 0.5
+    assert np.max(np.abs(z1[late] - zeta1[late])) < 0.05 * np.max(np.abs(z1[late]))
+
+
+def test_paper_on_the_plant_omega_n_alone_is_not_enough_floor_and_k0_make_it_track(vehicle):
+    """SPEC §5 on the 6-DOF plant. `paper` (ω_n = 1) is bounded by the actuator limits but
+    does not track; ω_n = 100 alone still misses the core bounds; ω_n = 100 with δ_min = 0.02
+    and k0 = 10 tracks within them (z ≤ 1e-3 m, angles ≤ 5e-3 rad for t ≥ 10 s)."""
+    scen = config.load("scenario", "paper")
+    paper = config.load("controller", "paper")
+    res = simulate(vehicle, paper, scen)
     assert np.all(np.isfinite(res.log))
+    assert all(max_err_after(res, c) > ANGLE_BOUND_RAD * 10 for c in ("roll", "pitch", "yaw"))
+    assert max_err_after(res, "z") > Z_BOUND_M * 10
+    fast = _with_channels(paper, omega_n=100.0)
+    res = simulate(vehicle, fast, scen)
+    assert (max_err_after(res, "z") > Z_BOUND_M
+            or any(max_err_after(res, c) > ANGLE_BOUND_RAD for c in ("roll", "pitch", "yaw")))
+    fixed = _with_gains(dataclasses.replace(fast, delta=dataclasses.replace(fast.delta, delta_min=0.02)), k0=10.0)
+    res = simulate(vehicle, fixed, scen)
+    assert max_err_after(res, "z") <= Z_BOUND_M
+    for c in ("roll", "pitch", "yaw"):
+        assert max_err_after(res, c) <= ANGLE_BOUND_RAD, c
