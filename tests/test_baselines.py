@@ -31,6 +31,7 @@ BOUNDS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(BOUNDS))
 def test_baseline_flies_the_article_scenario_within_its_bounds(vehicle, name):
     params = config.load("controller", name)
@@ -55,6 +56,7 @@ def pid_yaw_error_amplitude(amplitude_rad: float, period_s: float) -> float:
     return amplitude_rad * abs(s * (1.0 - G) / (s + G * g.yaw_p))
 
 
+@pytest.mark.slow
 def test_pid_yaw_lags_the_sinusoid_as_px4s_default_gains_predict(vehicle):
     """PX4's default yaw-rate gains give this vehicle a slow yaw loop: on the article's
     ±0.5 rad, 5 s sinusoid the linearised cascade leaves a 0.30 rad error amplitude. The

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from gvac.apps.bench import CONTROLLERS, QUICK_SCENARIOS, channel_metrics
+from gvac.apps.bench import CONTROLLERS, GVAC_TYPES, QUICK_SCENARIOS, channel_metrics
 from gvac.apps.metrics import LOG_COLUMNS
 
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
@@ -52,6 +52,7 @@ def quick_bench(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_quick_bench_writes_the_documented_json(quick_bench):
     data = json.loads((quick_bench / "bench.json").read_text())
     assert set(data) >= {"results", "compute", "machine", "date"}
@@ -69,10 +70,62 @@ def test_quick_bench_writes_the_documented_json(quick_bench):
         assert (quick_bench / f"errors_{s}.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_quick_bench_report_states_the_targets_with_numbers(quick_bench):
+def _results(quick_bench):
+    data = json.loads((quick_bench / "bench.json").read_text())
+    return {(r["controller"], r["scenario"], r["channel"]): r for r in data["results"]}
+
+
+CH = ("z", "roll", "pitch", "yaw")
+
+
+@pytest.mark.slow
+def test_quick_bench_findings_hold_as_numbers(quick_bench):
+    """The README's bench findings on the quick bench's scenarios, from bench.json:
+    GVAC's RMSE ≤ 0.5 × PID's on every channel of the disturbance scenarios; in the step
+    gusts the best gain type's peak |e| ≤ 0.9 × `static`'s on z, roll and pitch (the yaw
+    has its own test); the six gain types, matched at small error, within 1 % of one
+    another in mean RMSE; `tuned-ff` below `tuned` on `paper`'s
+    attitude (the model terms it adds are exactly what `tuned` leaves to f_i)."""
+    r = _results(quick_bench)
+    for s in ("steps", "turbulence"):
+        for c in CH:
+            assert r["gvac-I", s, c]["rmse"] <= 0.5 * r["pid", s, c]["rmse"], (s, c)
+    for c in ("z", "roll", "pitch"):
+        best = min(r[g, "steps", c]["peak_disturbed"] for g in GVAC_TYPES)
+        assert best <= 0.9 * r["static", "steps", c]["peak_disturbed"], c
+    # the spread as the bench states it: each type's RMSE over the lowest of the six,
+    # averaged over the disturbance scenarios' channels, within 1 %
+    dist = [(s, c) for s in ("steps", "turbulence") for c in CH]
+    low = {k: min(r[g, *k]["rmse"] for g in GVAC_TYPES) for k in dist}
+    mean = {g: sum(r[g, *k]["rmse"] / low[k] for k in dist) / len(dist) for g in GVAC_TYPES}
+    assert max(mean.values()) <= 1.01, mean
+    for c in ("roll", "pitch", "yaw"):
+        assert r["tuned-ff", "paper", c]["rmse"] < 0.5 * r["gvac-I", "paper", c]["rmse"], c
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met: in the step gusts the yaw peak "
+                   "of the best gain type is above 0.9 × static's (docs/benchmarks.md)")
+def test_quick_bench_yaw_gust_peak_of_the_best_gain_type_is_below_static(quick_bench):
+    r = _results(quick_bench)
+    best = min(r[g, "steps", "yaw"]["peak_disturbed"] for g in GVAC_TYPES)
+    assert best <= 0.9 * r["static", "steps", "yaw"]["peak_disturbed"]
+
+
+@pytest.mark.slow
+def test_quick_bench_report_quotes_the_figures_of_its_json(quick_bench):
+    """The report's numbers are the JSON's (two paths: report text and data)."""
     md = (quick_bench / "BENCH.md").read_text()
+    r = _results(quick_bench)
     assert "## Findings" in md
-    for phrase in ("Target RMSE ≤ 0.5 × PID", "Target peak |e| during gusts ≤ 0.8 × `static`",
-                   "Target control step ≤ 50 µs", "The article's claim", "Where GVAC loses"):
-        assert phrase in md
-    assert "**met**" in md or "**missed**" in md
+    best = _best(md)
+    worst = max(r[best, s, c]["rmse"] / r["pid", s, c]["rmse"] for s in ("steps", "turbulence") for c in CH)
+    assert f"the largest ratio is {worst:.3f}" in md
+    for c in CH:
+        ratio = r[_best(md), "steps", c]["peak_disturbed"] / r["static", "steps", c]["peak_disturbed"]
+        assert f"steps/{c} {ratio:.2f}" in md
+
+
+def _best(md: str) -> str:
+    import re
+    return re.search(r"disturbance scenarios \(steps, turbulence\): \*\*(gvac-[IV]+)\*\*", md).group(1)

@@ -25,6 +25,7 @@ def max_err_after(res, c, t0=10.0):
     return float(np.max(np.abs(res.log[t >= t0, COL[f"err_{c}"]])))
 
 
+@pytest.mark.slow
 def test_tuned_tracks_the_article_scenario_within_bounds(paper_tuned):
     assert max_err_after(paper_tuned, "z") <= Z_BOUND_M
     for c in ("roll", "pitch", "yaw"):
@@ -35,6 +36,7 @@ def test_tuned_tracks_the_article_scenario_within_bounds(paper_tuned):
         assert m["max_abs_after_settle"] == pytest.approx(max_err_after(paper_tuned, c))
 
 
+@pytest.mark.slow
 def test_metrics_have_the_documented_shape(paper_tuned):
     m = paper_tuned.metrics
     assert m["settle_after_s"] == 10 and m["sim_time_s"] == 30.0
@@ -48,6 +50,7 @@ def test_metrics_have_the_documented_shape(paper_tuned):
     assert m["control"]["thrust_max_N"] == pytest.approx(np.max(paper_tuned.log[:, COL["cmd_thrust_n"]]))
 
 
+@pytest.mark.slow
 def test_thrust_holds_the_weight_through_the_tilt(paper_tuned, vehicle):
     """Holding Z while tilted takes T = m g / (cos φ cos θ) on average (the reference's
     vertical acceleration is zero after the climb, drag averages out over the periods)."""
@@ -58,6 +61,7 @@ def test_thrust_holds_the_weight_through_the_tilt(paper_tuned, vehicle):
     assert np.mean(log[late, COL["cmd_thrust_n"]]) == pytest.approx(np.mean(expected), rel=0.01)
 
 
+@pytest.mark.slow
 def test_tuned_rejects_the_gusts(vehicle, tuned):
     scen = config.load("scenario", "gust")
     res = simulate(vehicle, tuned, scen)
@@ -81,6 +85,7 @@ def static_version(p: ControllerParams) -> ControllerParams:
                                yaw=chan(p.yaw))
 
 
+@pytest.mark.slow
 def test_static_gains_p1_zero_run_through_the_same_code(vehicle, tuned):
     static = static_version(tuned)
     assert static.roll.gain_v1.p1 == 0.0 and static.roll.gain_v1.k0 == tuned.roll.gain_v1.k0
@@ -130,6 +135,7 @@ def test_paper_filter_lag_is_far_above_l1_on_the_channel_model():
     assert np.max(np.abs(z1[late] - zeta1[late])) < 0.05 * np.max(np.abs(z1[late]))
 
 
+@pytest.mark.slow
 def test_paper_on_the_plant_omega_n_alone_is_not_enough_floor_and_k0_make_it_track(vehicle):
     """SPEC §5 on the 6-DOF plant. `paper` (ω_n = 1) is bounded by the actuator limits but
     does not track; ω_n = 100 alone still misses the core bounds; ω_n = 100 with δ_min = 0.02

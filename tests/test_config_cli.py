@@ -59,6 +59,7 @@ def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_cli_sim_writes_metrics_log_and_plot(tmp_path):
     scen = tmp_path / "short.yaml"
     scen.write_text("duration_s: 3.0\nsettle_after_s: 2.0\n")
@@ -124,6 +125,7 @@ def test_a_users_preset_may_shadow_and_extend_the_shipped_one_of_the_same_name(t
         config.load("scenario", tmp_path / "scenario" / "loop.yaml")
 
 
+@pytest.mark.slow
 def test_config_dir_on_the_command_line_from_another_directory(tmp_path):
     (tmp_path / "mine" / "scenario").mkdir(parents=True)
     (tmp_path / "mine" / "scenario" / "short.yaml").write_text("duration_s: 1.0\nsettle_after_s: 0.5\n")

@@ -76,6 +76,7 @@ def test_each_hostile_datagram_is_counted_where_it_belongs():
         srv.close()
 
 
+@pytest.mark.slow
 def test_hostile_packets_leave_the_plant_running_and_unchanged(tmp_path):
     with Sitl(tmp_path) as sitl:
         c = listen(sitl.port)
@@ -109,6 +110,7 @@ def test_hostile_packets_leave_the_plant_running_and_unchanged(tmp_path):
     assert stats["armed"] is False
 
 
+@pytest.mark.slow
 def test_hostile_setpoints_in_offboard_flight_are_not_applied(tmp_path):
     """Armed in OFFBOARD on a steady stream: NaN, out-of-range and foreign setpoints arrive
     among the good ones; the vehicle flies on as the good stream says."""
@@ -143,6 +145,7 @@ def test_hostile_setpoints_in_offboard_flight_are_not_applied(tmp_path):
     assert stats["counters"]["invalid_field"] >= 4 * 50
 
 
+@pytest.mark.slow
 def test_signed_link_refuses_unsigned_commands_and_accepts_signed_ones(tmp_path):
     key_file = tmp_path / "key"
     key_file.write_text("0123456789abcdef" * 4)

@@ -7,6 +7,8 @@ import pytest
 
 from sitl_helpers import RateStreamer, Sitl, command, fresh, listen, mavutil, wait_msg
 
+pytestmark = pytest.mark.slow   # the SITL as a separate process over loopback UDP
+
 m = mavutil.mavlink
 OFFBOARD = (6 << 16)
 HOVER = 17.542 / 32.0          # hover thrust fraction of the default vehicle

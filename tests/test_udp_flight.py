@@ -13,6 +13,8 @@ from gvac.apps.metrics import LOG_COLUMNS, read_log_csv
 from gvac.apps.sim import simulate
 from sitl_helpers import ROOT, Sitl, fresh, listen, mavutil, wait_msg
 
+pytestmark = pytest.mark.slow   # separate processes over loopback UDP, seconds each
+
 m = mavutil.mavlink
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 ANGLES = ("roll", "pitch", "yaw")

@@ -36,8 +36,9 @@ from .metrics import LOG_COLUMNS
 from .scenario import reference_at
 from .sim import make_plant, simulate
 
-CONTROLLERS = ("pid", "geometric", "static", "gvac-I", "gvac-II", "gvac-III", "gvac-IV", "gvac-V", "gvac-VI")
-GVAC_TYPES = CONTROLLERS[3:]
+GVAC_TYPES = ("gvac-I", "gvac-II", "gvac-III", "gvac-IV", "gvac-V", "gvac-VI")
+CONTROLLERS = ("pid", "geometric", "static", *GVAC_TYPES, "tuned-ff")
+PEAK_TARGET = 0.9          # peak |e| in the step gusts, best gain type over `static` (issue 12)
 SCENARIOS = ("paper", "steps", "turbulence", "gust", "mismatch", "aggressive", "rate-100", "rate-1000", "latency")
 QUICK_SCENARIOS = ("paper", "steps", "turbulence")
 DISTURBANCE_SCENARIOS = ("steps", "turbulence", "gust")
@@ -164,14 +165,14 @@ def findings(results, compute, scenarios) -> list[str]:
     ok = worst[0] <= 0.5
     lines.append(f"- Target RMSE ≤ 0.5 × PID on every channel of {', '.join(dist)}: "
                  f"**{'met' if ok else 'missed'}**; the largest ratio is {worst[0]:.3f} ({worst[1]}, {worst[2]}).")
-    # target 2 and the article's claim: peak during gusts ≤ 0.8 × static
+    # target 2 and the article's claim: peak during gusts ≤ PEAK_TARGET × static
     gusts = [s for s in dist if _get(results, "static", s, "z", "peak_disturbed") is not None]
     if gusts:
         ratios = [(_get(results, best, s, ch, "peak_disturbed") / _get(results, "static", s, ch, "peak_disturbed"), s, ch)
                   for s in gusts for ch in CHANNELS]
         worst = max(ratios)
-        ok = worst[0] <= 0.8
-        lines.append(f"- Target peak |e| during gusts ≤ 0.8 × `static`: **{'met' if ok else 'missed'}**; ratios "
+        ok = worst[0] <= PEAK_TARGET
+        lines.append(f"- Target peak |e| during gusts ≤ {PEAK_TARGET} × `static`: **{'met' if ok else 'missed'}**; ratios "
                      + ", ".join(f"{s}/{ch} {r:.2f}" for r, s, ch in ratios) + ".")
         better = [r for r, _, _ in ratios if r < 0.95]
         same = [r for r, _, _ in ratios if 0.95 <= r <= 1.05]
@@ -208,6 +209,31 @@ def findings(results, compute, scenarios) -> list[str]:
     if wins:
         lines.append("- Where GVAC wins by more than 2× over both baselines (RMSE of the better "
                      "baseline over GVAC's): " + ", ".join(wins) + ".")
+    lines += feedforward_findings(results, scenarios)
+    return lines
+
+
+def rmse_ratios(results, a: str, b: str, scen: str, channels=CHANNELS) -> list[tuple[float, str]]:
+    """RMSE of controller ``a`` over ``b``'s, per channel, on one scenario."""
+    return [(_get(results, a, scen, ch, "rmse") / _get(results, b, scen, ch, "rmse"), ch) for ch in channels]
+
+
+def feedforward_findings(results, scenarios) -> list[str]:
+    """Issue 12's targets: `tuned` against PID's yaw on `aggressive`; `tuned-ff` against the
+    geometric controller (≤ 2× on `paper`'s attitude, ≤ 1× on `mismatch` and `aggressive`)."""
+    lines = []
+    if "aggressive" in scenarios:
+        mine, pid = (_get(results, c, "aggressive", "yaw", "rmse") for c in ("gvac-I", "pid"))
+        lines.append(f"- Target `aggressive` yaw RMSE of `tuned` ≤ PID's: {mine:.3f} against {pid:.3f} rad: "
+                     f"**{'met' if mine <= pid else 'missed'}**.")
+    for s, bound, chans in (("paper", 2.0, CHANNELS[1:]), ("mismatch", 1.0, CHANNELS),
+                            ("aggressive", 1.0, CHANNELS)):
+        if s not in scenarios:
+            continue
+        r = rmse_ratios(results, "tuned-ff", "geometric", s, chans)
+        ok = all(x <= bound for x, _ in r)
+        lines.append(f"- Target `tuned-ff` RMSE ≤ {bound:g} × geometric's on {s} ({', '.join(chans)}): "
+                     f"**{'met' if ok else 'missed'}**; ratios " + ", ".join(f"{ch} {x:.2f}" for x, ch in r) + ".")
     return lines
 
 
@@ -221,7 +247,8 @@ def report(data: dict, scenarios) -> str:
            "the time after which |e| stays within 2 % of the reference's size); `peak` is the "
            "largest |e| inside the step disturbances' windows plus 1 s. What each controller is: "
            "`pid` PX4's cascade at default gains, `geometric` Lee et al. (2010), `static` GVAC with "
-           "p1 = 0, `gvac-I`…`gvac-VI` GVAC with each Table-1 gain type (`gvac-I` is `tuned`).", "",
+           "p1 = 0, `gvac-I`…`gvac-VI` GVAC with each Table-1 gain type (`gvac-I` is `tuned`), "
+           "`tuned-ff` `tuned` with the rigid-body feed-forward (SPEC §1).", "",
            "## Findings", "", *findings(results, compute, scenarios), "",
            "## Compute cost of one control step", "",
            "| controller | median [µs] | p99 [µs] |", "|---|---|---|"]
