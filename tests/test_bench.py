@@ -96,8 +96,8 @@ def test_quick_bench_findings_hold_as_numbers(quick_bench):
     # the spread as the bench states it: each type's RMSE over the lowest of the six,
     # averaged over the disturbance scenarios' channels, within 1 %
     dist = [(s, c) for s in ("steps", "turbulence") for c in CH]
-    low = {k: min(r[g, *k]["rmse"] for g in GVAC_TYPES) for k in dist}
-    mean = {g: sum(r[g, *k]["rmse"] / low[k] for k in dist) / len(dist) for g in GVAC_TYPES}
+    low = {(s, c): min(r[g, s, c]["rmse"] for g in GVAC_TYPES) for s, c in dist}
+    mean = {g: sum(r[g, s, c]["rmse"] / low[s, c] for s, c in dist) / len(dist) for g in GVAC_TYPES}
     assert max(mean.values()) <= 1.01, mean
     for c in ("roll", "pitch", "yaw"):
         assert r["tuned-ff", "paper", c]["rmse"] < 0.5 * r["gvac-I", "paper", c]["rmse"], c

@@ -74,6 +74,7 @@ def test_rate_setpoint_lead_uses_the_filter_rate_of_alphas_own_instant(model):
     ctrl = QuadrotorController(p, model, output="rates")
     replay = CommandFilter(p.roll.omega_n, p.roll.eta, p.roll.alpha_limit)
     dt = 0.004
+    alpha_prev = 0.0
     for k in range(30):
         st = state(dt * k, omega=(0.3 * math.sin(k), -0.2, 0.1))
         cmd, s = ctrl.update(st, REF)
@@ -194,3 +195,25 @@ def test_with_feedforward_a_yaw_cut_reaches_roll_through_w_j_inverse(model):
         assert a.channels[i].zeta2 - b.channels[i].zeta2 == pytest.approx(0.004 * row[i - 1], rel=1e-9)
     assert abs(row[0]) > 0.1 * abs(row[2])       # roll sees a real share of it
     assert z2 != [ch.zeta2 for ch in a.channels]
+
+
+@pytest.mark.parametrize("mode", ("freeze", "ignore"))
+def test_vehicle_cut_freeze_only_freezes_and_ignore_changes_nothing(tuned, model, mode):
+    import dataclasses
+    from flight_common.types import DeliveredWrench
+    p = dataclasses.replace(tuned, yaw=dataclasses.replace(tuned.yaw, vehicle_cut=mode))
+    a, b = QuadrotorController(p, model), QuadrotorController(p, model)
+    near = dict(euler=(0.1, -0.05, 0.198), omega=frames.euler_rates_to_body(0.1, -0.05, (0.2, 0.1, -0.3)))
+    for k in range(20):
+        ca, _ = a.update(state(0.004 * k, **near), REF)
+        b.update(state(0.004 * k, **near), REF)
+    th0 = a.channels[3].theta_hat
+    _, st = a.update(state(0.08, **near), REF, DeliveredWrench(ca.thrust_n, (*ca.torque_frd_nm[:2], 0.0)))
+    b.update(state(0.08, **near), REF)
+    ya, yb = a.channels[3], b.channels[3]
+    assert st.cut == (False, False, False, True)            # reported whatever the mode
+    assert ya.zeta2 == yb.zeta2
+    if mode == "freeze":
+        assert ya.theta_hat == th0 != yb.theta_hat
+    else:
+        assert (ya.theta_hat, ya.eps_hat) == (yb.theta_hat, yb.eps_hat)

@@ -150,20 +150,29 @@ class QuadrotorController:
             for i in range(4 if torque_path else 1):
                 if abs(d[i] - u_sat[i]) > CUT_TOLERANCE * self._range[i]:
                     applied[i], cut[i] = d[i], True
-        # the acceleration each channel did not get, in its x2 units per second
-        excess_z = b_z * (applied[0] - u[0])
-        d_tau = tuple(a - b for a, b in zip(applied[1:], u[1:]))
-        j = self.model.inertia_kgm2
-        d_acc = tuple(x / ji for x, ji in zip(d_tau, j))
-        if self._ff:                                    # the i-th row of W J⁻¹ (τ_sat − τ)
-            excess = frames.body_to_euler_rates(roll, pitch, d_acc, self._cos_min)
-        else:
-            excess = d_acc
-        ch_z, *att = self.channels
-        ch_z.advance(dt, excess_z, freeze=excess_z != 0.0)
-        for ch, x in zip(att, excess):
-            ch.advance(dt, x, freeze=x != 0.0, second_step=torque_path)
+        # the acceleration each channel did not get, in its x2 units per second: of the
+        # law's own clip alone, and with what the vehicle cut
+        own = self._excess(u, u_sat)
+        full = self._excess(u, applied) if any(cut) else own
+        for i, ch in enumerate(self.channels):
+            mode = ch.p.vehicle_cut
+            if mode == "compensate":
+                x, freeze = full[i], full[i] != 0.0
+            else:
+                x = own[i]
+                freeze = x != 0.0 or (mode == "freeze" and full[i] != own[i])
+            ch.advance(dt, x, freeze=freeze, second_step=i == 0 or torque_path)
         return tuple(cut)
+
+    def _excess(self, u, applied) -> tuple[float, float, float, float]:
+        """The acceleration each channel did not get when ``applied`` was delivered for
+        ``u``: b_1·ΔT, and ΔΘ̈ = W J⁻¹ Δτ (feed-forward) or Δτ_i/J_i."""
+        _, _, b_z, roll, pitch = self._held
+        j = self.model.inertia_kgm2
+        d_acc = tuple((a - b) / ji for a, b, ji in zip(applied[1:], u[1:], j))
+        if self._ff:                                    # the i-th row of W J⁻¹ (τ_sat − τ)
+            d_acc = frames.body_to_euler_rates(roll, pitch, d_acc, self._cos_min)
+        return (b_z * (applied[0] - u[0]), *d_acc)
 
     @staticmethod
     def _rate_setpoint(ch: Channel) -> float:

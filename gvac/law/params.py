@@ -9,6 +9,7 @@ from flight_common.vehicle import VehicleParams
 
 GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
 FEEDFORWARDS = ("none", "rigid_body")
+VEHICLE_CUTS = ("compensate", "freeze", "ignore")
 INF = math.inf
 
 
@@ -63,9 +64,18 @@ class ChannelParams:
     saturation_compensation: bool = param(
         True, doc="feed b·(u_sat − u) into ζ̇2 (Farrell's command-filtered backstepping)")
     fuzzy: FuzzyParams = param(None, default_factory=FuzzyParams)
+    vehicle_cut: str = param("compensate", doc="what the channel does when the vehicle did not "
+                             "deliver its command (torque path): compensate (freeze Θ̂, ε̂ and "
+                             "feed the excess into ζ̇2, as for the law's own clip), freeze (only "
+                             "freeze Θ̂, ε̂) or ignore")
     rate_lead_s: float = param(0.0, "s", 0.0, 10.0,
                                doc="rates output: send α + rate_lead_s·ẋ_c, a lead for the "
                                    "autopilot's rate-loop lag (0: α as it is)")
+
+    def __post_init__(self):
+        if self.vehicle_cut not in VEHICLE_CUTS:
+            raise ValueError(f"vehicle_cut must be one of {', '.join(VEHICLE_CUTS)}, "
+                             f"got {self.vehicle_cut!r}")
 
 
 @dataclass(frozen=True)
