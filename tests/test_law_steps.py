@@ -107,7 +107,9 @@ def test_a_cut_reported_by_the_vehicle_freezes_that_channel_and_enters_its_zeta2
     """The vehicle delivered no yaw torque of the previous command: the yaw channel's Θ̂,
     ε̂ do not move and ζ2 takes dt·b·(0 − u) on top of its own drive; every other channel,
     delivered in full, steps exactly as without the report."""
+    import dataclasses
     from flight_common.types import DeliveredWrench
+    tuned = dataclasses.replace(tuned, yaw=dataclasses.replace(tuned.yaw, vehicle_cut="compensate"))
     a, b = QuadrotorController(tuned, model), QuadrotorController(tuned, model)
     dt = 0.004
     near = dict(euler=(0.1, -0.05, 0.198), omega=frames.euler_rates_to_body(0.1, -0.05, (0.2, 0.1, -0.3)))
@@ -175,9 +177,9 @@ def test_rigid_body_feedforward_gives_the_asked_euler_accelerations(model):
 def test_with_feedforward_a_yaw_cut_reaches_roll_through_w_j_inverse(model):
     """SPEC §1: the excess each attitude channel sees is its row of W J⁻¹ (τ_delivered − τ):
     pitched, a yaw torque that was not delivered is also roll acceleration not delivered."""
-    import dataclasses
     from flight_common.types import DeliveredWrench
-    p = dataclasses.replace(config.load("controller", "tuned"), feedforward="rigid_body")
+    p = config.load("controller", "tuned-ff")
+    assert p.feedforward == "rigid_body" and p.roll.vehicle_cut == "compensate"
     a, b = QuadrotorController(p, model), QuadrotorController(p, model)
     euler = (0.1, 0.4, 0.2)
     ref = Reference(0.7, 0.0, (0.1, 0.4, 0.21), (0.05, 0.05, 0.05))
@@ -199,6 +201,7 @@ def test_with_feedforward_a_yaw_cut_reaches_roll_through_w_j_inverse(model):
 
 @pytest.mark.parametrize("mode", ("freeze", "ignore"))
 def test_vehicle_cut_freeze_only_freezes_and_ignore_changes_nothing(tuned, model, mode):
+    """freeze (the default): Θ̂, ε̂ held, ζ2 as if delivered; ignore: as if delivered."""
     import dataclasses
     from flight_common.types import DeliveredWrench
     p = dataclasses.replace(tuned, yaw=dataclasses.replace(tuned.yaw, vehicle_cut=mode))

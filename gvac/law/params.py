@@ -64,10 +64,10 @@ class ChannelParams:
     saturation_compensation: bool = param(
         True, doc="feed b·(u_sat − u) into ζ̇2 (Farrell's command-filtered backstepping)")
     fuzzy: FuzzyParams = param(None, default_factory=FuzzyParams)
-    vehicle_cut: str = param("compensate", doc="what the channel does when the vehicle did not "
-                             "deliver its command (torque path): compensate (freeze Θ̂, ε̂ and "
-                             "feed the excess into ζ̇2, as for the law's own clip), freeze (only "
-                             "freeze Θ̂, ε̂) or ignore")
+    vehicle_cut: str = param("freeze", doc="what the channel does when the vehicle did not "
+                             "deliver its command: freeze (Θ̂, ε̂ not integrated), compensate "
+                             "(freeze and feed the excess into ζ̇2, as for the law's own clip) "
+                             "or ignore")
     rate_lead_s: float = param(0.0, "s", 0.0, 10.0,
                                doc="rates output: send α + rate_lead_s·ẋ_c, a lead for the "
                                    "autopilot's rate-loop lag (0: α as it is)")

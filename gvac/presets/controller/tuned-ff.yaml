@@ -5,8 +5,17 @@
 # where l1·ζ1/δ balances the filter lag x_c − α: |z1| ≈ δ_min·|x_c − α|/l1. So l1 is raised
 # from 0.5 to 2 on the angles, as far as forward Euler of ζ1 allows down to 100 Hz: its
 # pole 1 − dt·l1/δ_min is 0.6 at 250 Hz and 0 (dead-beat) at 100 Hz; beyond, it rings.
+# A cut by the vehicle is compensated (vehicle_cut: compensate, all four channels): with the
+# feed-forward a yaw torque the mixer gives up is also roll and pitch acceleration not
+# delivered (W J⁻¹ Δτ), and compensating it and the collective shift is what keeps roll and
+# pitch on `aggressive` (measured with `bench/figures.py`: roll, pitch RMSE 0.14, 0.15 rad;
+# 1.32, 0.67 with the default freeze).
 extends: tuned
 feedforward: rigid_body
+defaults:
+  vehicle_cut: compensate
+altitude:
+  vehicle_cut: compensate
 roll:
   l1: 2.0
 pitch:
