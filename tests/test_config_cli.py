@@ -31,6 +31,9 @@ def test_every_preset_loads(kind):
     ("controller", {"roll": {"gain": {"type": "VII"}}}, r"roll\.gain_v1: type must be one of"),
     ("controller", {"defaults": {"l1": -0.1}}, r"altitude\.l1: must be > 0.0"),
     ("controller", {"yaw": {"saturation_compensation": "yes"}}, r"yaw\.saturation_compensation: expected true or false"),
+    ("controller", {"feedforward": "lqr"}, r"bad\.yaml: top level: feedforward must be one of none, rigid_body, got 'lqr'"),
+    ("controller", {"yaw": {"vehicle_cut": "maybe"}}, r"bad\.yaml: yaw: vehicle_cut must be one of .*got 'maybe'"),
+    ("controller", {"nominal_dt_s": 0.004}, r"bad\.yaml: nominal_dt_s: unknown key"),
 ])
 def test_bad_config_names_file_key_and_reason(tmp_path, kind, data, match):
     import yaml
