@@ -179,7 +179,7 @@ class OffboardNode:
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
         ]
         if self.feedback:
-            pending.insert(0, _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+            pending.append(_Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                                        [mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, period_us],
                                        "stream ACTUATOR_OUTPUT_STATUS"))
         phase = "streams"
