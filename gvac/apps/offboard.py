@@ -74,12 +74,14 @@ class OffboardResult:
 
 
 class _Command:
-    """One COMMAND_LONG in flight: resend on timeout, fail after the retries."""
+    """One COMMAND_LONG in flight: resend on timeout, fail after the retries (an ``optional``
+    one is given up instead, and ``on_refused`` says so)."""
 
-    def __init__(self, command: int, params, name: str):
+    def __init__(self, command: int, params, name: str, on_refused=None):
         self.command, self.params, self.name = command, list(params) + [0.0] * (7 - len(params)), name
         self.sent_at = -math.inf
         self.tries = 0
+        self.on_refused = on_refused
 
 
 class OffboardNode:
@@ -157,6 +159,13 @@ class OffboardNode:
         self.last_setpoint_stamp = t_stamp
         self.delivered = None
 
+    def _no_outputs(self, why: str) -> None:
+        """The autopilot will not stream its motor outputs: fly without the vehicle's cut."""
+        self.feedback = False
+        self.delivered = None
+        self.say(f"[offboard] stream ACTUATOR_OUTPUT_STATUS: {why}; the law flies without "
+                 "the vehicle's saturation")
+
     def take_outputs(self, msg) -> None:
         """ACTUATOR_OUTPUT_STATUS: what the mixer made of the last setpoint, if it shows it."""
         try:
@@ -181,7 +190,7 @@ class OffboardNode:
         if self.feedback:
             pending.append(_Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                                        [mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, period_us],
-                                       "stream ACTUATOR_OUTPUT_STATUS"))
+                                       "stream ACTUATOR_OUTPUT_STATUS", self._no_outputs))
         phase = "streams"
         prestream_from = None
         t_start = None
@@ -197,6 +206,10 @@ class OffboardNode:
                 cmd = pending.pop(0)
             if cmd is not None and time.monotonic() - cmd.sent_at > self.opt.ack_timeout_s:
                 if cmd.tries >= self.opt.ack_retries:
+                    if cmd.on_refused is not None:
+                        cmd.on_refused(f"no COMMAND_ACK after {cmd.tries} tries")
+                        cmd = None
+                        continue
                     raise OffboardError(f"{cmd.name}: no COMMAND_ACK after {cmd.tries} tries")
                 self.send_command(cmd)
             msg = self._recv(0.05)
@@ -214,6 +227,10 @@ class OffboardNode:
                     continue
                 if msg.result != mavlink.MAV_RESULT_ACCEPTED:
                     why = f" ({self.last_text})" if self.last_text else ""
+                    if cmd.on_refused is not None:
+                        cmd.on_refused(f"refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
+                        cmd = None
+                        continue
                     raise OffboardError(f"{cmd.name}: refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
                 self.say(f"[offboard] {cmd.name}: accepted")
                 done, cmd = cmd, None
