@@ -49,7 +49,11 @@ def print_summary(metrics: dict, out: Path | None = None) -> None:
               f" {m['rmse_middle_third']:13.3e} {m['rmse_last_third']:13.3e}")
     ctl = metrics["control"]
     print(f"thrust max {ctl['thrust_max_N']:.2f} N, torque max {ctl['torque_max_Nm']:.3f} N·m, "
-          f"saturated {100 * ctl['saturated_fraction']:.1f} % of steps")
+          f"saturated {100 * ctl['saturated_fraction']:.1f} % of steps, cut by the vehicle "
+          f"{100 * ctl['cut_fraction']:.1f} %")
+    if ctl["gaps_clamped"]:
+        print(f"warning: {ctl['gaps_clamped']} gaps between states longer than dt_max_s were "
+              "clamped (the law integrated less time than passed)")
     if "real_time_factor" in metrics:
         print(f"{metrics['sim_time_s']:.1f} s simulated in {metrics['wall_time_s']:.2f} s "
               f"({metrics['real_time_factor']:.1f}× real time)")
