@@ -20,6 +20,7 @@ CHANNELS = ("z", "roll", "pitch", "yaw")
 # a delivered control further than this share of its range from the law's own (limited) one
 # counts as cut by the vehicle; float32 on the wire is ~1e-7 of the range
 CUT_TOLERANCE = 1e-5
+_NO_EXCESS = (0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -127,11 +128,12 @@ class QuadrotorController:
             tau = (j[0] * nu[0], j[1] * nu[1], j[2] * nu[2])     # b_i = 1/J_i, k_i = 0
         tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
         u = (u_z, *tau)
-        lo = (model.thrust_min_n, -tq[0], -tq[1], -tq[2])
-        hi = (model.thrust_max_n, tq[0], tq[1], tq[2])
-        u_sat = tuple(clip_control(a, l, h) for a, l, h in zip(u, lo, hi))
+        u_sat = (clip_control(u_z, model.thrust_min_n, model.thrust_max_n),
+                 clip_control(tau[0], -tq[0], tq[0]), clip_control(tau[1], -tq[1], tq[1]),
+                 clip_control(tau[2], -tq[2], tq[2]))
         self._held = (u, u_sat, b_z, roll, pitch)
-        st = tuple(ch.status(a, b, a != b) for ch, a, b in zip(self.channels, u, u_sat))
+        st = (ch_z.status(u[0], u_sat[0], u[0] != u_sat[0]), ch_r.status(u[1], u_sat[1], u[1] != u_sat[1]),
+              ch_p.status(u[2], u_sat[2], u[2] != u_sat[2]), ch_y.status(u[3], u_sat[3], u[3] != u_sat[3]))
         body_rates = frames.euler_rates_to_body(roll, pitch, (
             self._rate_setpoint(ch_r), self._rate_setpoint(ch_p), self._rate_setpoint(ch_y)))
         cmd = Command(state.time_s, u_sat[0], (u_sat[1], u_sat[2], u_sat[3]), body_rates)
@@ -152,7 +154,7 @@ class QuadrotorController:
                     applied[i], cut[i] = d[i], True
         # the acceleration each channel did not get, in its x2 units per second: of the
         # law's own clip alone, and with what the vehicle cut
-        own = self._excess(u, u_sat)
+        own = self._excess(u, u_sat) if u != u_sat else _NO_EXCESS
         full = self._excess(u, applied) if any(cut) else own
         for i, ch in enumerate(self.channels):
             mode = ch.p.vehicle_cut
