@@ -234,3 +234,16 @@ def test_actuator_outputs_round_trip_as_float_pwm_and_refuse_disarmed_outputs():
     off = mav.decode(bytearray(encode_actuator_outputs(mav, 1.0, rotors, 8.0, armed=False).pack(mav)))
     with pytest.raises(InvalidMessage, match="actuator"):
         decode_actuator_outputs(off, 8.0)
+
+
+def test_a_stale_position_is_not_paired_with_a_fresh_attitude():
+    """Issue 9: the state is built only from fields of one instant (within 20 ms)."""
+    from mavlink_bridge.link import codec
+    from mavlink_bridge.messages import InvalidMessage, StateAssembler
+    mav = codec(1, 1)
+    a = StateAssembler()
+    assert a.add(mav.local_position_ned_encode(1000, 0, 0, -1, 0, 0, 0)) is None
+    assert a.add(mav.attitude_quaternion_encode(1004, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0])).time_s == 1.004
+    with pytest.raises(InvalidMessage, match="21 ms older"):
+        a.add(mav.attitude_quaternion_encode(1021, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0]))
+    assert a.add(mav.attitude_quaternion_encode(1003, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0])) is None  # older

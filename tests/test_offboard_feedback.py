@@ -33,21 +33,21 @@ def test_outputs_newer_than_the_setpoint_give_the_mixers_wrench(node, vehicle):
     node.send_setpoint(2.000, 31.0, (0.2, -0.1, 0.25), (0.0, 0.0, 0.0))
     old = mav.decode(bytearray(encode_actuator_outputs(mav, 2.000, mixed.rotor_thrust_n,
                                                        vehicle.motor_thrust_max_n).pack(mav)))
-    node.take_outputs(old)                       # stamped with the setpoint: shows the one before
-    assert node.delivered is None
+    node.report.take(old)                       # stamped with the setpoint: shows the one before
+    assert node.report.delivered is None
     new = mav.decode(bytearray(encode_actuator_outputs(mav, 2.004, mixed.rotor_thrust_n,
                                                        vehicle.motor_thrust_max_n).pack(mav)))
-    node.take_outputs(new)
-    d = node.delivered
+    node.report.take(new)
+    d = node.report.delivered
     assert d.thrust_n == pytest.approx(mixed.thrust_n, abs=1e-5)
     assert d.torque_frd_nm == pytest.approx(mixed.torque_frd_nm, abs=1e-6)
     assert d.torque_frd_nm[2] < 0.25 - 1e-3                  # the cut is visible
     node.send_setpoint(2.004, 31.0, (0.2, -0.1, 0.25), (0.0, 0.0, 0.0))
-    assert node.delivered is None                            # a new setpoint: not yet reported
+    assert node.report.delivered is None                     # a new setpoint: not yet reported
 
 
 def test_an_autopilot_that_will_not_stream_its_outputs_leaves_the_law_without_the_report(node):
-    assert node.feedback
-    node._no_outputs("refused, MAV_RESULT_DENIED")
-    assert not node.feedback and node.delivered is None
+    assert node.report.enabled
+    node.report.refused("refused, MAV_RESULT_DENIED")
+    assert not node.report.enabled and node.report.delivered is None
     assert "flies without the vehicle's saturation" in node.said[-1]

@@ -4,7 +4,15 @@ The PX4 offboard sequence: wait for the autopilot's HEARTBEAT; ask for ATTITUDE_
 and LOCAL_POSITION_NED at the control rate (SET_MESSAGE_INTERVAL); answer every telemetry
 sample with a setpoint (idle until armed, so the stream is live before OFFBOARD is asked
 for); switch to OFFBOARD; arm; fly the scenario; land (NAV_LAND) and wait for the
-autopilot's disarm. Every command is checked against its COMMAND_ACK, with retries.
+autopilot's disarm. Every command is checked against its COMMAND_ACK: resent every
+``ack_timeout_s`` until ``command_deadline_s`` (so that a lossy link costs time, not the
+flight: at 20 % loss each way one try fails with p = 0.36, and 30 tries all fail with
+p < 1e-13).
+
+The link's delay is measured (TIMESYNC, ``mavlink_bridge.timesync``) and, with
+``delay_compensation: auto``, the law acts on the state predicted to the time its setpoint
+takes effect (``gvac.law.predictor``). On the torque path GVAC is also told what the vehicle
+delivered of its last setpoint, rebuilt from the motor outputs (``gvac.apps.vehicle_report``).
 
 Time for the law and the scenario comes only from the telemetry stamps. The wall clock is
 used for link supervision alone: ACK timeouts, and stale telemetry, on which the process
@@ -14,31 +22,38 @@ from __future__ import annotations
 
 import gc
 import math
-import struct
 import time
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, receive
+from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink
 from mavlink_bridge.messages import (
-    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, bad_data_kind, decode_actuator_outputs,
-    encode_rate_setpoint, encode_torque_setpoint, is_unknown_id, px4_mode_of)
-from flight_common.types import DeliveredWrench, RateSetpoint, TorqueSetpoint, VehicleState
-from flight_common.vehicle import VehicleParams, rotor_wrench
+    MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
+    encode_torque_setpoint, px4_mode_of)
+from flight_common import frames
+from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
+from flight_common.vehicle import VehicleParams
 
 from ..law.controller import QuadrotorController
 from ..law.params import vehicle_model
+from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
+from .guard import SetpointGuard
+from .inbox import Inbox
+from .linkdelay import LinkDelay
 from .metrics import compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
+from .takeover import EXIT_REFUSED, Found, JoinedReference, decide
+from .vehicle_report import VehicleReport
 
 # what this process reads; other telemetry is logged, not decoded
 WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS})
+                    mavlink.MAVLINK_MSG_ID_TIMESYNC, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS})
+MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
 
@@ -55,8 +70,12 @@ class OffboardOptions:
     connect: str = "udpin:0.0.0.0:14540"
     output: str = "torque"                 # torque | rates
     heartbeat_timeout_s: float = 15.0
-    ack_timeout_s: float = 1.0
-    ack_retries: int = 3
+    ack_timeout_s: float = 0.3             # resend a command not ACKed after this
+    command_deadline_s: float = 10.0       # give up on a command after this
+    timesync_period_s: float = 0.1         # TIMESYNC requests (10 Hz)
+    takeover: bool = True                  # take over a vehicle found flying (gvac.apps.takeover)
+    survey_s: float = 1.0                  # look this long at what is found, at most
+    join_s: float = 3.0                    # take-over: the reference joins the scenario's in this
     stale_timeout_s: float = 0.5           # no new telemetry for this long: stop
     prestream_s: float = 0.5               # telemetry time of setpoints before OFFBOARD
     land_timeout_s: float = 30.0           # telemetry time to wait for the disarm
@@ -80,6 +99,7 @@ class _Command:
     def __init__(self, command: int, params, name: str, on_refused=None):
         self.command, self.params, self.name = command, list(params) + [0.0] * (7 - len(params)), name
         self.sent_at = -math.inf
+        self.first_sent_at = math.inf
         self.tries = 0
         self.on_refused = on_refused
 
@@ -89,29 +109,30 @@ class OffboardNode:
                  options: OffboardOptions, control_rate_hz: float, log=print):
         self.opt = options
         self.scenario = scenario
+        if control_rate_hz > MAX_CONTROL_RATE_HZ:
+            raise ValueError(f"control rate {control_rate_hz:g} Hz: above {MAX_CONTROL_RATE_HZ:g} Hz "
+                             "the setpoints' millisecond stamps (SET_ATTITUDE_TARGET.time_boot_ms) "
+                             "cannot tell the samples apart")
         self.control_rate_hz = control_rate_hz
+        self.delay_setting = delay_setting(controller.delay_compensation)
+        model = vehicle_model(vehicle)
+        self.predictor = DelayPredictor(model, options.output) if self.delay_setting != 0.0 else None
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
         # before any socket: this also rejects an unknown output
-        self.ctrl = make_controller(controller, vehicle_model(vehicle), options.output)
-        self.vehicle = vehicle
-        # the vehicle's report of the last setpoint (torque path, GVAC): rebuilt from the
-        # motor outputs stamped after it, handed to the law with the next sample
-        self.feedback = options.output == "torque" and isinstance(self.ctrl, QuadrotorController)
-        self.delivered: DeliveredWrench | None = None
-        self.last_setpoint_stamp = -math.inf
+        self.ctrl = make_controller(controller, model, options.output)
+        # what the vehicle delivered of the last setpoint (torque path, GVAC)
+        self.report = VehicleReport(vehicle, options.output == "torque"
+                                    and isinstance(self.ctrl, QuadrotorController), log)
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)
-        if options.tlog is not None:
-            # .tlog: both directions, each message behind its 64-bit µs timestamp (as QGC
-            # writes); pymavlink's UDP link does not log what it receives, so ``_recv`` does
-            self.tlog = open(options.tlog, "wb")
-            self.conn.mav.set_send_callback(self._log)
-        else:
-            self.tlog = None
+        self.inbox = Inbox(self.conn, WANTED, options.tlog, options.spin_s)
+        self.rx = self.inbox.rx
+        self._recv = self.inbox.recv
         self.target = None
+        self.found = Found()
+        self.bridge = (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))   # what is sent before the law
         self.assembler = StateAssembler()
-        self._inbox: deque = deque()
         self.rows: list[list[float]] = []
         self.last_setpoint = None
         self.last_text = ""
@@ -119,17 +140,17 @@ class OffboardNode:
         self.autopilot_armed = False
         self.autopilot_mode = (0, 0)
         self.heartbeat = HeartbeatSender(self.conn)
-        # what arrived: decoded messages; frames of ids this process does not use (logged,
-        # not decoded); frames that could not be decoded, by kind
-        self.rx = {"messages": 0, "not_decoded": 0, "malformed": 0, "bad_signature": 0,
-                   "unknown_message": 0}
+        self.delay = LinkDelay(self.conn, self.delay_setting, options.timesync_period_s)
+        self.guard = SetpointGuard(self.limits, say=log)
         self.telemetry = LinkMonitor(options.stale_timeout_s)
 
     # ---------------------------------------------------------------- link helpers
     def send_command(self, c: _Command) -> None:
         ts, tc = self.target
-        self.conn.mav.command_long_send(ts, tc, c.command, c.tries, *c.params)
+        self.conn.mav.command_long_send(ts, tc, c.command, min(c.tries, 255), *c.params)
         c.sent_at = time.monotonic()
+        if c.tries == 0:
+            c.first_sent_at = c.sent_at
         c.tries += 1
 
     def wait_heartbeat(self) -> None:
@@ -139,6 +160,8 @@ class OffboardNode:
             msg = self._recv(0.2)
             if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+                self.found.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.found.mode = px4_mode_of(msg.custom_mode)
                 self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
                          f"({'PX4' if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
                          f"{self.opt.connect}")
@@ -146,8 +169,41 @@ class OffboardNode:
         raise OffboardError(f"no autopilot HEARTBEAT on {self.opt.connect} within "
                             f"{self.opt.heartbeat_timeout_s:.0f} s")
 
+    def survey(self) -> str:
+        """Look at the vehicle before sending anything (``gvac.apps.takeover``): "start" or
+        "takeover"; a refusal raises (exit status 4)."""
+        f = self.found
+        deadline = time.monotonic() + self.opt.survey_s
+        while time.monotonic() < deadline and (f.landed_state is None or f.applied_thrust_n is None):
+            self.heartbeat.tick()
+            msg = self._recv(0.05)
+            if msg is None or (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
+                continue
+            kind = msg.get_type()
+            if kind == "EXTENDED_SYS_STATE":
+                f.landed_state = msg.landed_state
+            elif kind == "ATTITUDE_TARGET" and math.isfinite(msg.thrust):
+                f.applied_thrust_n = min(max(msg.thrust, 0.0), 1.0) * self.limits.thrust_max_n
+            elif kind == "HEARTBEAT":
+                f.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                f.mode = px4_mode_of(msg.custom_mode)
+        action, why = decide(f, self.opt.takeover)
+        if action == "refuse":
+            raise OffboardError(why, code=EXIT_REFUSED)
+        if action == "takeover":
+            thrust = f.applied_thrust_n if f.applied_thrust_n is not None else \
+                self.limits.thrust_max_n * 0.5
+            self.bridge = (thrust, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            self.say(f"[offboard] taking over a vehicle flying in {f.mode_name()}: holding "
+                     f"{thrust:.2f} N level until the law starts")
+        return action
+
     # ---------------------------------------------------------------- setpoints
     def send_setpoint(self, t_stamp: float, thrust_n: float, torque, rates) -> None:
+        safe = self.guard.check(thrust_n, torque, rates)
+        if safe is None:
+            return
+        thrust_n, torque, rates = safe
         if self.opt.output == "torque":
             sp = TorqueSetpoint(t_stamp, thrust_n, torque)
             msg = encode_torque_setpoint(self.conn.mav, sp, self.limits, self.target)
@@ -156,29 +212,18 @@ class OffboardNode:
             msg = encode_rate_setpoint(self.conn.mav, sp, self.limits, self.target)
         self.conn.mav.send(msg)
         self.last_setpoint = msg
-        self.last_setpoint_stamp = t_stamp
-        self.delivered = None
+        self.report.sent(t_stamp)
 
-    def _no_outputs(self, why: str) -> None:
-        """The autopilot will not stream its motor outputs: fly without the vehicle's cut."""
-        self.feedback = False
-        self.delivered = None
-        self.say(f"[offboard] stream ACTUATOR_OUTPUT_STATUS: {why}; the law flies without "
-                 "the vehicle's saturation")
-
-    def take_outputs(self, msg) -> None:
-        """ACTUATOR_OUTPUT_STATUS: what the mixer made of the last setpoint, if it shows it."""
-        try:
-            stamp, rotors = decode_actuator_outputs(msg, self.vehicle.motor_thrust_max_n)
-        except InvalidMessage:
-            return                                     # disarmed or not the four motors
-        if stamp > self.last_setpoint_stamp:
-            thrust, torque = rotor_wrench(self.vehicle, rotors)
-            self.delivered = DeliveredWrench(thrust, torque)
+    def _update(self, state, ref):
+        """The law's step; GVAC is told what the vehicle delivered of its last command."""
+        if self.report.enabled:
+            return self.ctrl.update(state, ref, self.report.delivered)
+        return self.ctrl.update(state, ref)
 
     # ---------------------------------------------------------------- the flight
     def run(self) -> OffboardResult:
         self.wait_heartbeat()
+        takeover = self.survey() == "takeover"
         # a real-time loop: move what exists now out of the collector's way, collect rarely
         gc.freeze()
         gc.set_threshold(50_000, 50, 100)
@@ -187,11 +232,12 @@ class OffboardNode:
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
         ]
-        if self.feedback:
+        if self.report.enabled:
             pending.append(_Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                                        [mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, period_us],
-                                       "stream ACTUATOR_OUTPUT_STATUS", self._no_outputs))
+                                       "stream ACTUATOR_OUTPUT_STATUS", self.report.refused))
         phase = "streams"
+        ref_at = (lambda t: reference_at(self.scenario.reference, t))
         prestream_from = None
         t_start = None
         t_land = None
@@ -201,16 +247,20 @@ class OffboardNode:
         wall = math.nan
         while True:
             self.heartbeat.tick()
+            if self.target is not None:
+                self.delay.tick()
             # the command in flight: send, resend, or give up
             if cmd is None and pending:
                 cmd = pending.pop(0)
-            if cmd is not None and time.monotonic() - cmd.sent_at > self.opt.ack_timeout_s:
-                if cmd.tries >= self.opt.ack_retries:
+            now = time.monotonic()
+            if cmd is not None and now - cmd.sent_at > self.opt.ack_timeout_s:
+                if now - cmd.first_sent_at > self.opt.command_deadline_s:
                     if cmd.on_refused is not None:
-                        cmd.on_refused(f"no COMMAND_ACK after {cmd.tries} tries")
+                        cmd.on_refused(f"no COMMAND_ACK within {self.opt.command_deadline_s:g} s")
                         cmd = None
                         continue
-                    raise OffboardError(f"{cmd.name}: no COMMAND_ACK after {cmd.tries} tries")
+                    raise OffboardError(f"{cmd.name}: no COMMAND_ACK within "
+                                        f"{self.opt.command_deadline_s:g} s ({cmd.tries} tries)")
                 self.send_command(cmd)
             msg = self._recv(0.05)
             # stale: no new state for the timeout, whatever else still arrives (heartbeats)
@@ -222,6 +272,9 @@ class OffboardNode:
             if msg is None:
                 continue
             kind = msg.get_type()
+            if kind != "HEARTBEAT" and (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
+                self.rx["wrong_source"] += 1         # another system or component: not ours
+                continue
             if kind == "COMMAND_ACK" and cmd is not None and msg.command == cmd.command:
                 if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
                     continue
@@ -234,13 +287,18 @@ class OffboardNode:
                     raise OffboardError(f"{cmd.name}: refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
                 self.say(f"[offboard] {cmd.name}: accepted")
                 done, cmd = cmd, None
-                if done.command == mavlink.MAV_CMD_DO_SET_MODE:
+                if done.command == mavlink.MAV_CMD_DO_SET_MODE and takeover:
+                    phase = "flying"                  # armed already: no arming
+                elif done.command == mavlink.MAV_CMD_DO_SET_MODE:
                     pending.append(_Command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
                     phase = "arming"
                 elif done.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                     phase = "flying"
                 elif done.command == mavlink.MAV_CMD_NAV_LAND:
                     phase = "landing"
+                continue
+            if kind == "TIMESYNC":
+                self.delay.on_timesync(msg)
                 continue
             if kind == "STATUSTEXT":
                 self.last_text = msg.text
@@ -257,13 +315,15 @@ class OffboardNode:
                     break
                 continue
             if kind == "ACTUATOR_OUTPUT_STATUS":
-                if self.feedback:
-                    self.take_outputs(msg)
+                if self.report.enabled:
+                    self.report.take(msg)
                 continue
             try:
                 state = self.assembler.add(msg)
             except InvalidMessage as e:
-                self.say(f"[offboard] telemetry dropped: {e}")
+                self.rx["invalid_telemetry"] += 1
+                if self.rx["invalid_telemetry"] <= 5:
+                    self.say(f"[offboard] telemetry dropped: {e}")
                 continue
             if state is None:
                 if self.assembler.repeated and self.last_setpoint is not None:
@@ -271,10 +331,20 @@ class OffboardNode:
                     self.telemetry.heard()
                 continue
             self.telemetry.heard()
+            arrived_ns = time.monotonic_ns()
+            horizon = self.delay.horizon_s(state.time_s, arrived_ns)
             # one telemetry sample → one setpoint
             if phase == "flying" and t_start is None:
                 t_start = state.time_s
                 self.ctrl.reset()
+                if takeover:        # from where the vehicle is: filters at its rates, reference joining
+                    here = VehicleState(0.0, state.p_ned_m, state.v_ned_mps, state.q_ned_frd, state.omega_frd_radps)
+                    if hasattr(self.ctrl, "start_from"):
+                        self.ctrl.start_from(here)
+                    ref_at = JoinedReference(scen.reference, -state.p_ned_m[2],
+                                             frames.quat_to_euler(state.q_ned_frd), self.opt.join_s)
+                if self.predictor is not None:
+                    self.predictor.reset()
                 wall0 = time.perf_counter()
                 self.say(f"[offboard] flying the scenario from t={t_start:.3f} s")
             if phase in ("flying", "land-requested"):
@@ -284,19 +354,26 @@ class OffboardNode:
                     pending.append(_Command(mavlink.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
                     phase = "land-requested"      # fly the last reference until AUTO.LAND
                     t_land = state.time_s
-                ref = reference_at(scen.reference, min(t, scen.duration_s))
+                ref = ref_at(min(t, scen.duration_s))
                 shifted = VehicleState(t, state.p_ned_m, state.v_ned_mps, state.q_ned_frd,
                                        state.omega_frd_radps)
-                if self.feedback:
-                    c, status = self.ctrl.update(shifted, ref, self.delivered)
+                if self.predictor is None or horizon <= 0.0:
+                    c, status = self._update(shifted, ref)
                 else:
-                    c, status = self.ctrl.update(shifted, ref)
+                    ahead = self.predictor.predict(shifted, horizon)
+                    c, status = self._update(ahead, ref_at(min(t + horizon, scen.duration_s)))
+                    self.predictor.record(t + horizon, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
                 self.send_setpoint(state.time_s, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
+                self.delay.computed(arrived_ns)
                 if phase == "flying":
+                    self.delay.horizons.append(horizon)
                     self.rows.append(log_row(t, ref, shifted, c, status))
             else:
-                self.send_setpoint(state.time_s, *self._idle())
-                if phase == "streams" and cmd is None and not pending:
+                self.send_setpoint(state.time_s, *self.bridge)
+                if phase == "streams" and cmd is None and not pending and takeover \
+                        and self.found.mode == (MAIN_OFFBOARD, 0):
+                    phase = "flying"              # in OFFBOARD already: the law at the next sample
+                elif phase == "streams" and cmd is None and not pending:
                     phase = "prestream"
                     prestream_from = state.time_s
                 elif phase == "prestream" and state.time_s - prestream_from >= self.opt.prestream_s:
@@ -309,48 +386,13 @@ class OffboardNode:
         log = np.asarray(self.rows, dtype=float)
         metrics = compute_metrics(log, duration_s=scen.duration_s, settle_after_s=scen.settle_after_s)
         return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall, "rx": dict(self.rx),
+                                    "tx": dict(self.guard.counts),
+                                    "link": self.delay.stats(),
                                     "settle_after_s": scen.settle_after_s,
                                     "control_rate_hz": self.control_rate_hz, **metrics})
 
-    def _idle(self):
-        return 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-
-    def _log(self, msg) -> None:
-        if self.tlog is not None and msg.get_type() != "BAD_DATA":
-            self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + msg.get_msgbuf())
-
-    def _junk(self) -> None:
-        self.rx["malformed"] += 1
-
-    def _log_raw(self, data: bytes) -> None:
-        self.rx["not_decoded"] += 1
-        if self.tlog is not None:
-            self.tlog.write(struct.pack(">Q", int(time.time() * 1.0e6) & ~3) + data)
-
-    def _recv(self, timeout: float):
-        """The next decoded message (or None after ``timeout``), logged to the .tlog; frames
-        that could not be decoded are counted in ``rx`` by kind and dropped."""
-        while True:
-            if not self._inbox:
-                self._inbox.extend(receive(self.conn, timeout, WANTED, self._log_raw, self.opt.spin_s,
-                                           junk=self._junk))
-                if not self._inbox:
-                    return None
-            msg = self._inbox.popleft()
-            if msg.get_type() == "BAD_DATA":
-                self.rx[bad_data_kind(msg)] += 1
-                continue
-            if is_unknown_id(msg):
-                self.rx["unknown_message"] += 1
-                continue
-            self.rx["messages"] += 1
-            self._log(msg)
-            return msg
-
     def close(self) -> None:
-        if self.tlog is not None:
-            self.tlog.close()
-            self.tlog = None
+        self.inbox.close()
         try:
             self.conn.close()
         except OSError:
