@@ -6,7 +6,7 @@ import math
 
 from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
-from mavlink_bridge.messages import Limits, encode_state, px4_custom_mode
+from mavlink_bridge.messages import Limits, encode_actuator_outputs, encode_state, px4_custom_mode, thrust_to_pwm
 
 from .commander import Commander
 from .dynamics import derivative, rotor_wrench
@@ -21,6 +21,7 @@ OFFBOARD_STREAMS = {
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 5.0, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
     mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0, mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0,
 }
 GCS_STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 20.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
@@ -84,6 +85,25 @@ class StreamSchedule:
         return due_now
 
 
+def specific_force_frd(plant: Plant, q_ned_frd) -> tuple[float, float, float]:
+    """What an accelerometer reads [m/s², FRD]: the acceleration minus gravity, rotated into
+    the body. On the ground its reaction holds the vehicle (no sinking, no sliding: the
+    plant's ground model), so there the NED acceleration is 0 but for a lift-off upwards,
+    and at rest the reading is −g on the body z axis, not the free fall of the rigid body
+    alone."""
+    p = plant
+    w = rotor_wrench(p.c, p.motors)
+    f_ext, tau_ext = p.last_wrench_ext
+    d = derivative(p.x, w, f_ext, tau_ext, p.c)
+    a_n, a_e, a_d = d[3], d[4], d[5]
+    if p.x[2] >= 0.0:                        # on the ground plane (NED down positive)
+        a_n = a_e = 0.0
+        a_d = min(a_d, 0.0)
+    R = frames.quat_to_rotmat(q_ned_frd)
+    a = (a_n, a_e, a_d - p.c.g)              # specific force in NED
+    return tuple(R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3))
+
+
 class Telemetry:
     """Encodes each telemetry message from the vehicle as it is now."""
 
@@ -138,12 +158,7 @@ class Telemetry:
             return [self.state_msgs(mav)[STATE_MSGS[mid]]]
         if mid == mavlink.MAVLINK_MSG_ID_HIGHRES_IMU:
             s = self.measurement()
-            w = rotor_wrench(p.c, p.motors)
-            f_ext, tau_ext = p.last_wrench_ext
-            d = derivative(p.x, w, f_ext, tau_ext, p.c)
-            R = frames.quat_to_rotmat(s.q_ned_frd)
-            a = (d[3], d[4], d[5] - p.c.g)           # specific force in NED
-            acc = tuple(R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3))
+            acc = specific_force_frd(p, s.q_ned_frd)
             return [mav.highres_imu_encode(int(p.t * 1e6), *acc, *s.omega_frd_radps, 0.21, 0.0, 0.42,
                                            1013.25 - 0.12 * (-s.p_ned_m[2]), 0.0, -s.p_ned_m[2],
                                            25.0, 0x1FFF, 0)]
@@ -170,10 +185,14 @@ class Telemetry:
                                                frames.normalize_thrust(ob.applied_thrust,
                                                                        self.limits.thrust_max_n))]
         if mid == mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
-            pwm = [int(1000 + 1000 * t / p.vehicle.motor_thrust_max_n) if self.commander.armed else 900
-                   for t in p.motors]
+            # the motor commands, as PX4 reports its outputs (not the rotors' lagged thrust)
+            pwm = [int(round(thrust_to_pwm(t, p.vehicle.motor_thrust_max_n))) if self.commander.armed else 900
+                   for t in p.motor_cmd]
             return [mav.servo_output_raw_encode(int(p.t * 1e6) & 0xFFFFFFFF, 0, *pwm, *([0] * 4),
                                                 *([0] * 8))]
+        if mid == mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
+            return [encode_actuator_outputs(mav, p.t, p.motor_cmd, p.vehicle.motor_thrust_max_n,
+                                            self.commander.armed)]
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET

@@ -4,6 +4,10 @@ Step order at each physics step k (t = k·dt): if a control sample falls on k, t
 measure, the controller computes a command from that sample and the reference at t, and the
 command is queued for t + latency; queued commands due by t are applied to the mixer; the
 plant steps. Errors in the log are taken from the true state.
+
+GVAC is told, with each sample, what the mixer delivered of its previous command (the
+mixer's yaw-first cut and collective shift, ``Plant.mix``); on the rates path, the thrust
+the mixer delivered at the last physics step.
 """
 from __future__ import annotations
 
@@ -15,9 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from flight_common.px4_loops import Px4Gains, RateLoop
+from flight_common.types import DeliveredWrench
 from flight_common.vehicle import VehicleParams
 from sitl_plant.plant import Plant
 
+from ..law.controller import QuadrotorController
 from ..law.params import vehicle_model
 from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
@@ -67,6 +73,8 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     predictor = DelayPredictor(model, output) if horizon > 0.0 else None
     rate_loop = RateLoop(Px4Gains(), plant.vehicle) if output == "rates" else None
     current = None
+    feedback = isinstance(ctrl, QuadrotorController)
+    delivered = None
     n_steps = int(round(scenario.duration_s * phys_hz))
     dt = 1.0 / phys_hz
     latency = scenario.latency_s
@@ -83,11 +91,21 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
         if k % ratio == 0:
             meas = plant.measure()
             ref = reference_at(scenario.reference, t)
-            if predictor is None:
-                cmd, status = ctrl.update(meas, ref)
+            if predictor is not None:
+                meas = predictor.predict(meas, horizon)
+                ref_law = reference_at(scenario.reference, t + horizon)
             else:
-                cmd, status = ctrl.update(predictor.predict(meas, horizon),
-                                          reference_at(scenario.reference, t + horizon))
+                ref_law = ref
+            if feedback:
+                if rate_loop is not None and current is not None:
+                    delivered = DeliveredWrench(plant.output.thrust_n, plant.output.torque_frd_nm)
+                cmd, status = ctrl.update(meas, ref_law, delivered)
+                if rate_loop is None:
+                    mixed = plant.mix(cmd.thrust_n, cmd.torque_frd_nm)
+                    delivered = DeliveredWrench(mixed.thrust_n, mixed.torque_frd_nm)
+            else:
+                cmd, status = ctrl.update(meas, ref_law)
+            if predictor is not None:
                 predictor.record(t + horizon, cmd.thrust_n, cmd.torque_frd_nm, cmd.rates_frd_radps)
             rows.append(log_row(t, ref, plant.true_state(), cmd, status))
             pending.append((t + latency - 0.5 * dt, cmd))
