@@ -174,7 +174,11 @@ def parse_impairment(text: str) -> ImpairmentSpec:
         spec = replace(DirectionSpec(), **kw)
         if (spec.ge_p is not None or spec.ge_r is not None) and (spec.loss or spec.burst is not None):
             raise ImpairmentError(f"{d}: ge_p/ge_r and loss/burst are two loss models; give one")
-        if spec.burst is not None and spec.loss >= 1.0:
-            raise ImpairmentError(f"{d}: burst needs loss below 1")
+        if spec.burst is not None and spec.loss <= 0.0:
+            raise ImpairmentError(f"{d}: burst needs a loss (loss=P,burst=N)")
+        if spec.burst is not None and spec.loss > spec.burst / (spec.burst + 1.0):
+            # p = r·loss/(1 − loss) must be a probability: loss ≤ N/(N + 1)
+            raise ImpairmentError(f"{d}: loss {spec.loss} with bursts of {spec.burst:g} is not a "
+                                  f"Gilbert model (loss must be ≤ {spec.burst / (spec.burst + 1.0):.3f})")
         out[d] = spec
     return ImpairmentSpec(out["up"], out["down"], seed, text)

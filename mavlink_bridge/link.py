@@ -73,10 +73,13 @@ NEW_STREAM_WINDOW = 6000 * 1000     # a new stream may start at most 1 min behin
 def check_signature(mav: "mavlink2.MAVLink", msgbuf: bytearray, src_system: int, src_component: int) -> bool:
     """MAVLink 2 signature check that verifies before it stores: pymavlink's own stores the
     frame's timestamp first, so one forged frame with a future timestamp would lock the real
-    peer out. Here a frame whose HMAC fails changes nothing; a genuine frame is refused if its
+    peer out. Here a frame whose HMAC fails changes nothing; a frame from our own system and
+    component (one of ours, captured and sent back) is refused; a genuine frame is refused if its
     timestamp is not newer than its stream's (link id, system, component) last one, or, for
     a stream not seen yet, more than a minute behind our time (a replay)."""
     sg = mav.signing
+    if (src_system, src_component) == (mav.srcSystem, mav.srcComponent):
+        return False              # our own frame sent back to us: a reflection, never a peer
     h = hashlib.new("sha256")
     h.update(sg.secret_key)
     h.update(msgbuf[:-6])

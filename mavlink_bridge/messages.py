@@ -86,15 +86,17 @@ class StateAssembler:
     """Builds a VehicleState on each new ATTITUDE_QUATERNION, with the newest
     LOCAL_POSITION_NED, stamped with the attitude's time. A position older than
     ``max_position_age_ms`` is not paired (InvalidMessage); a sample not newer than the last
-    is not used (time order); one more than ``max_leap_ms`` after the last is used only once
-    the next sample confirms the leap; a quaternion that is not a unit one is refused.
+    is not used (time order); one more than ``max_leap_ms`` (100 ms: 25 samples at 250 Hz,
+    less than the 0.5 s a stale link takes) after the last is used only once the next sample
+    confirms the leap; a quaternion that is not a unit one is refused. A refused sample
+    changes nothing.
 
     The SITL sends the position of an instant just before its attitude sample, so in
     lockstep both carry the same stamp. ``add`` returns the new state, or None; a sample
     whose stamp was already seen sets ``repeated`` (the lockstep beacon: answer it again).
     """
 
-    def __init__(self, max_position_age_ms: int = 20, max_leap_ms: int = 1000):
+    def __init__(self, max_position_age_ms: int = 20, max_leap_ms: int = 100):
         self.pos = None
         self.last_stamp_ms: int | None = None
         self.repeated = False
@@ -107,18 +109,22 @@ class StateAssembler:
         kind = msg.get_type()
         if kind == "LOCAL_POSITION_NED":
             _finite("LOCAL_POSITION_NED", msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-            self.pos = msg
+            self.pos = msg        # the newest received; its time is checked when it is paired
             return None
         if kind != "ATTITUDE_QUATERNION":
             return None
         a = msg
+        # every check before any state changes: a refused sample changes nothing
         _finite("ATTITUDE_QUATERNION", a.q1, a.q2, a.q3, a.q4, a.rollspeed, a.pitchspeed, a.yawspeed)
+        n = math.sqrt(a.q1 * a.q1 + a.q2 * a.q2 + a.q3 * a.q3 + a.q4 * a.q4)
+        if abs(n - 1.0) > 1e-2:     # float32 rounding is ~1e-7; anything else is not an attitude
+            raise InvalidMessage(f"ATTITUDE_QUATERNION not a unit quaternion (|q| = {n:.4g})")
         p = self.pos
         if p is None:
             return None
-        if a.time_boot_ms - p.time_boot_ms > self.max_position_age_ms:
+        if abs(a.time_boot_ms - p.time_boot_ms) > self.max_position_age_ms:
             raise InvalidMessage(f"LOCAL_POSITION_NED of {p.time_boot_ms} ms is "
-                                 f"{a.time_boot_ms - p.time_boot_ms} ms older than the attitude")
+                                 f"{a.time_boot_ms - p.time_boot_ms} ms from the attitude's time")
         if self.last_stamp_ms is not None and a.time_boot_ms <= self.last_stamp_ms:
             self.repeated = a.time_boot_ms == self.last_stamp_ms
             return None
@@ -131,9 +137,6 @@ class StateAssembler:
                                      "after the last: held until the next sample confirms it")
         self._leap = None
         self.last_stamp_ms = a.time_boot_ms
-        n = math.sqrt(a.q1 * a.q1 + a.q2 * a.q2 + a.q3 * a.q3 + a.q4 * a.q4)
-        if abs(n - 1.0) > 1e-2:     # float32 rounding is ~1e-7; anything else is not an attitude
-            raise InvalidMessage(f"ATTITUDE_QUATERNION not a unit quaternion (|q| = {n:.4g})")
         q = frames.quat_normalize((a.q1, a.q2, a.q3, a.q4))
         return VehicleState(a.time_boot_ms / 1000.0, (p.x, p.y, p.z), (p.vx, p.vy, p.vz), q,
                             (a.rollspeed, a.pitchspeed, a.yawspeed))

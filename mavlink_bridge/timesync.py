@@ -44,6 +44,7 @@ class TimeSync:
         self.ages: deque = deque(maxlen=window * 5)       # recent sample ages [s]
         self.foreign = 0                                  # answers to no request of ours
         self.clock_steps = 0                              # times the autopilot's clock jumped
+        self.step_times: deque = deque(maxlen=3)          # when the last three steps came
         self.requests = 0
         self.replies = 0
 
@@ -74,7 +75,9 @@ class TimeSync:
         if best is not None and abs(offset - best[2]) > (rtt + best[1]) // 2 + STEP_SLACK_NS:
             self.exchanges.clear()
             self.ages.clear()
+            self.history.clear()       # drift is judged within a segment of one clock
             self.clock_steps += 1
+            self.step_times.append(now)
         self.exchanges.append((now, rtt, offset))
         self.history.append((now, offset))
         self.replies += 1
@@ -93,6 +96,10 @@ class TimeSync:
 
     @property
     def realtime(self) -> bool:
+        """The autopilot's clock runs at ours: no drift beyond 5 % within a segment, and not
+        three steps within 5 s (a clock that steps at every exchange is not a clock: lockstep)."""
+        if len(self.step_times) == 3 and self.history and self.history[-1][0] - self.step_times[0] < 5e9:
+            return False
         if len(self.history) < 2:
             return True
         (t0, o0), (t1, o1) = self.history[0], self.history[-1]

@@ -62,6 +62,9 @@ class SitlOptions:
                                  self.stream_live_s, self.home[2])
 
 
+LATCH_MATCHES = 3          # sample-stamped setpoints in a row that make a sender's stamps trusted
+
+
 class SitlServer:
     def __init__(self, plant: Plant, options: SitlOptions, gains: Px4Gains = Px4Gains(),
                  log=print):
@@ -92,7 +95,9 @@ class SitlServer:
                            self.phys_hz)
         self.setpoint = None                 # the newest valid offboard setpoint
         self.setpoint_stamp_us: int | None = None
-        self.sample_stamped = False          # the sender stamps setpoints with our samples' time
+        # senders (system, component) that stamp setpoints with our samples' time: the number
+        # of their setpoints in a row that matched a sample (LATCH_MATCHES: latched for good)
+        self.stamp_matches: dict[tuple[int, int], int] = {}
         self._hb_wall = 0.0
         self._hb_step = -10**9
         self._last_reject_report = (0.0, 0)
@@ -213,7 +218,7 @@ class SitlServer:
         if verdict == "command":
             return self.on_command(link, msg)
         if verdict == "setpoint":
-            return self.on_setpoint(*payload)
+            return self.on_setpoint(*payload, (msg.get_srcSystem(), msg.get_srcComponent()))
         if verdict == "timesync":
             self.on_timesync(link, payload)
             return True
@@ -221,19 +226,21 @@ class SitlServer:
             self.log(f"[sitl] dropped: {payload}")
         return False
 
-    def on_setpoint(self, sp, stamp_us: int) -> bool:
-        """The newest setpoint wins, once the sender stamps its setpoints with the sample they
-        answer (as ``gvac offboard`` and any lockstep partner do; the first setpoint whose stamp
-        equals a sample's tells): from then on one stamped after the newest sample sent is
-        invalid (False: counted as rejected, releases no lockstep wait), and one stamped at or
-        before the one applied is not applied (an exact repeat counts as ``duplicate``, anything
-        else as ``reordered``: late, or overtaken on the link). Before that, setpoints apply
-        in the order they arrive, as PX4 applies them (clients stamp 0 or their own clock)."""
+    def on_setpoint(self, sp, stamp_us: int, sender=(0, 0)) -> bool:
+        """The newest setpoint wins, for a sender that stamps its setpoints with the sample they
+        answer (as ``gvac offboard`` and any lockstep partner do: three setpoints in a row whose
+        stamps are samples' tell): one stamped after the newest sample sent is invalid (False:
+        counted as rejected, releases no lockstep wait); one stamped at or before the one
+        applied is not applied (an exact repeat counts as ``duplicate``, anything else as
+        ``reordered``: late, or overtaken on the link). Other senders' setpoints apply in the
+        order they arrive, as PX4 applies them (clients stamp 0 or their own clock)."""
         c = self.count
         newest_ms = self.samples.last_sample_ms
-        if not self.sample_stamped and stamp_us % 1000 == 0 and stamp_us // 1000 in self.samples.sample_wall:
-            self.sample_stamped = True
-        if not self.sample_stamped:
+        n = self.stamp_matches.get(sender, 0)
+        if n < LATCH_MATCHES:
+            sample = stamp_us % 1000 == 0 and stamp_us // 1000 in self.samples.sample_wall
+            n = self.stamp_matches[sender] = n + 1 if sample else 0
+        if n < LATCH_MATCHES:
             c.in_arrival_order += 1
         elif stamp_us > 1000 * (newest_ms if newest_ms is not None else self.time_ms()):
             c.from_future += 1
@@ -249,7 +256,9 @@ class SitlServer:
         self.commander.setpoint_received()
         self.pacer.setpoint(stamp_ms, newest_ms)
         self.samples.answer(stamp_ms, self.counting())
-        self.setpoint, self.setpoint_stamp_us = sp, stamp_us
+        self.setpoint = sp
+        if n >= LATCH_MATCHES:          # only a trusted stamp sets the bar for the next one
+            self.setpoint_stamp_us = stamp_us
         if self.commander.offboard:
             c.setpoints_applied += 1
         else:

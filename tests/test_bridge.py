@@ -244,7 +244,7 @@ def test_a_stale_position_is_not_paired_with_a_fresh_attitude():
     a = StateAssembler()
     assert a.add(mav.local_position_ned_encode(1000, 0, 0, -1, 0, 0, 0)) is None
     assert a.add(mav.attitude_quaternion_encode(1004, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0])).time_s == 1.004
-    with pytest.raises(InvalidMessage, match="21 ms older"):
+    with pytest.raises(InvalidMessage, match="21 ms from the attitude"):
         a.add(mav.attitude_quaternion_encode(1021, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0]))
     assert a.add(mav.attitude_quaternion_encode(1003, 1, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0])) is None  # older
 
@@ -265,7 +265,11 @@ def test_a_leap_ahead_is_believed_only_when_confirmed():
         sample(900_000)
     assert sample(1004).time_s == 1.004                     # the honest stream goes on
     with pytest.raises(InvalidMessage, match="held"):
+        sample(1150)                                        # 146 ms ahead: held too
+    assert sample(1008).time_s == 1.008
+    with pytest.raises(InvalidMessage, match="held"):
         sample(5000)
     assert sample(5004).time_s == 5.004                     # confirmed: a real jump
     with pytest.raises(InvalidMessage, match="unit quaternion"):
         a.add(mav.attitude_quaternion_encode(5008, 0, 0, 0, 0, 0, 0, 0, [0, 0, 0, 0]))
+    assert a.last_stamp_ms == 5004                          # the refused sample changed nothing

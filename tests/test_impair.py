@@ -26,7 +26,8 @@ def test_spec_items_and_directions():
     ("side:loss=0.1", "direction"), ("delay=5", "duration"), ("loss=1.5", "outside 0..1"),
     ("loss=x", "probability"), ("wobble=1", "unknown key"), ("loss", "KEY=VALUE"),
     ("ge_p=0.1,loss=0.1", "two loss models"), ("burst=0.5,loss=0.1", "≥ 1"), ("up:seed=3", "both"),
-    ("delay=-1ms", "≥ 0"), ("jitter=20s", "longer than 10 s"),
+    ("delay=-1ms", "≥ 0"), ("jitter=20s", "longer than 10 s"), ("burst=4", "needs a loss"),
+    ("loss=0.9,burst=1", "not a Gilbert model"),
 ])
 def test_bad_specs_name_the_item(text, words):
     with pytest.raises(ImpairmentError, match=words):

@@ -195,3 +195,23 @@ def test_streams_of_one_rate_sample_the_same_instants():
     assert {k for k, v in due.items() if 32 in v} == {8, 12, 16}
     assert {k for k, v in due.items() if 31 in v} == {8, 12, 16}
     assert due[8] == [32, 31]          # the sample last, after the position of its instant
+
+
+def test_a_client_on_its_own_clock_is_not_judged_by_another_senders_stamps():
+    """After a sample-stamped controller (latched by 3 setpoints in a row answering samples),
+    a client stamping its own uptime (as MAVSDK does) still gets arrival order, not
+    'from_future' or 'reordered'; and one matching stamp does not latch a sender."""
+    srv = SitlServer(Plant(VehicleParams()), SitlOptions(offboard_local_port=0, gcs_remote=None), log=quiet)
+    try:
+        ctl, other = codec(255, 190), codec(245, 1)
+        for k in range(1, 5):
+            srv.samples.sent(1000 + 4 * k, False)
+            srv.on_datagram(srv.links[0], setpoint_datagram(ctl, 1000 + 4 * k), ("127.0.0.1", 9))
+        assert srv.count.in_arrival_order == 2 and srv.count.setpoints_not_offboard == 4
+        srv.on_datagram(srv.links[0], setpoint_datagram(ctl, 1000), ("127.0.0.1", 9))
+        assert srv.count.reordered == 1                       # the latched one: too old
+        for stamp in (987_654, 5, 987_700):                   # the other client's own clock
+            srv.on_datagram(srv.links[0], setpoint_datagram(other, stamp), ("127.0.0.1", 10))
+        assert srv.count.in_arrival_order == 5 and srv.count.from_future == 0 and srv.count.reordered == 1
+    finally:
+        srv.close()

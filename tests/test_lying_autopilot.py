@@ -1,6 +1,7 @@
 """Issue 9: the offboard process against a lying autopilot (NaN and absurd telemetry, time
 going backwards, another system id): whatever it hears, every setpoint it emits is finite
 and within what the autopilot accepts."""
+import json
 import math
 import random
 import socket
@@ -50,14 +51,15 @@ class LyingAutopilot(threading.Thread):
             q = [0.0, 0.0, 0.0, 0.0]                      # no rotation at all
         elif k == 3:
             stamp = max(0, t_ms - rng.randint(1, 5000))    # time going backwards
-        elif k == 4:
-            stamp = t_ms + rng.randint(10_000, 10**9)      # time leaping ahead
+        elif k == 4:                                       # time leaping ahead, far or not
+            stamp = t_ms + rng.choice((rng.randint(150, 900), rng.randint(10_000, 10**9)))
         elif k == 5:
             mav = self.liar                                # another system
         else:
             q = [rng.uniform(-5, 5) for _ in range(4)]     # not a unit quaternion
         w = [bad if rng.random() < 0.3 else rng.uniform(-50, 50) for _ in range(3)]
-        return [mav.local_position_ned_encode(stamp, *pos), mav.attitude_quaternion_encode(stamp, *q, *w, [0] * 4)]
+        return [(mav, mav.local_position_ned_encode(stamp, *pos)),
+                (mav, mav.attitude_quaternion_encode(stamp, *q, *w, [0] * 4))]
 
     def run(self):
         t0 = time.monotonic()
@@ -67,8 +69,8 @@ class LyingAutopilot(threading.Thread):
             now = time.monotonic()
             if now - last_hb > 0.5:
                 base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-                self.send([self.mav.heartbeat_encode(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, base,
-                                                     OFFBOARD_ARMED if self.offboard else 0, 4)])
+                self.send([(self.mav, self.mav.heartbeat_encode(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, base,
+                                                                OFFBOARD_ARMED if self.offboard else 0, 4))])
                 last_hb = now
             if now >= next_sample:
                 t_ms = int((now - t0) * 1000) + 1000
@@ -78,6 +80,7 @@ class LyingAutopilot(threading.Thread):
                 else:
                     msgs = [self.mav.local_position_ned_encode(t_ms, 0, 0, -1.0 + self.rng.uniform(-0.01, 0.01), 0, 0, 0),
                             self.mav.attitude_quaternion_encode(t_ms, 1, 0, 0, 0, *(self.rng.uniform(-0.1, 0.1) for _ in range(3)), [0] * 4)]
+                    msgs = [(self.mav, x) for x in msgs]
                 self.send(msgs)
                 next_sample += 0.004
             try:
@@ -93,13 +96,14 @@ class LyingAutopilot(threading.Thread):
                         self.armed = msg.param1 == 1.0
                     elif msg.command == m.MAV_CMD_NAV_LAND:
                         self.armed = False                 # "landed" at once
-                    self.send([self.mav.command_ack_encode(msg.command, 0, 0, 0, 0, 0)])
+                    self.send([(self.mav, self.mav.command_ack_encode(msg.command, 0, 0, 0, 0, 0))])
                     last_hb = 0.0
                 elif kind in ("SET_ACTUATOR_CONTROL_TARGET", "SET_ATTITUDE_TARGET"):
                     self.setpoints.append(msg)
 
     def send(self, msgs):
-        self.sock.sendto(b"".join(x.pack(x._mav if hasattr(x, "_mav") else self.mav) for x in msgs), self.dst)
+        """(codec, message) pairs, packed by their own codec (the liar's is another system)."""
+        self.sock.sendto(b"".join(x.pack(mav) for mav, x in msgs), self.dst)
 
     def stop(self):
         self.running = False
@@ -128,7 +132,9 @@ def test_a_lying_autopilot_gets_only_finite_in_range_setpoints(tmp_path, output)
     ap.stop()
     print(f"{output}: {len(ap.setpoints)} setpoints, {ap.lies} lying samples; exit {r.returncode}")
     assert "Traceback" not in r.stderr, r.stderr
-    assert r.returncode in (0, 3), r.stdout + r.stderr     # done, or stopped on stale telemetry
+    assert r.returncode == 0, r.stdout + r.stderr           # flew the scenario and landed
+    met = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert met["rx"]["wrong_source"] > 50 and met["rx"]["invalid_telemetry"] > 100
     assert len(ap.setpoints) > 200 and ap.lies > 200
     bad = [sp for sp in ap.setpoints if not accepted(sp)]
     assert bad == []

@@ -182,3 +182,18 @@ def test_latency_compensated_on_the_rates_path(vehicle):
     for ch in ("roll", "yaw"):
         assert runs["latency", "auto"][ch]["rmse_after_settle"] <= 1.2 * runs["paper", "auto"][ch]["rmse_after_settle"]
     assert runs["latency", "off"]["z"]["rmse_after_settle"] >= 10 * runs["paper", "auto"]["z"]["rmse_after_settle"]
+
+
+def test_a_take_over_starts_from_the_held_thrust():
+    """Reset with the thrust held before the law (a take-over in the air): hovering, the
+    prediction stays at hover; reset to 0 it would fall (g h²/2 over the horizon)."""
+    vp = VehicleParams()
+    m = vehicle_model(vp)
+    hover = m.mass_kg * m.gravity_mps2
+    p = DelayPredictor(m)
+    p.reset(hover)
+    s = p.predict(airborne(), 0.025)
+    assert abs(s.p_ned_m[2] + 2.0) < 1e-9 and abs(s.v_ned_mps[2]) < 1e-9
+    p.reset()
+    s = p.predict(airborne(), 0.025)
+    assert s.p_ned_m[2] + 2.0 == pytest.approx(0.5 * m.gravity_mps2 * 0.025 ** 2, rel=1e-6)

@@ -67,6 +67,18 @@ def test_a_frame_captured_on_one_link_is_refused_on_the_other():
     assert decoded(receiver({}), frame) == ["COMMAND_LONG"]  # a table of its own would take it
 
 
+def test_our_own_frame_sent_back_is_refused():
+    """A frame the vehicle itself signed (captured on its ground-station link, say) and sent
+    back to it: a new stream to the timestamp table, but never a peer: refused."""
+    own = signer(sysid=1, compid=1).heartbeat_encode(2, 12, 0, 0, 4).pack(signer(sysid=1, compid=1))
+    assert decoded(receiver(), own) == ["HEARTBEAT"]             # heartbeats may pass unsigned…
+    mav = receiver()
+    msg = mav.parse_buffer(own)[0]
+    assert not getattr(msg, "_signed", False)                    # …but not as signed: no peer
+    cmd = signer(sysid=1, compid=1).command_long_encode(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert decoded(receiver(), cmd.pack(signer(sysid=1, compid=1))) == ["BAD_DATA"]
+
+
 def _sitl_port(sitl) -> int:
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:

@@ -64,9 +64,9 @@ def fly_then_kill(sitl, tmp_path, alt: Altimeter, settle_s: float = 6.0):
     return time.monotonic()
 
 
-def scenario_b(tmp_path):
+def scenario_b(tmp_path, altitude_m: float = 1.0):
     f = tmp_path / "b.yaml"
-    f.write_text("extends: hover\nduration_s: 6.0\nsettle_after_s: 2.0\n")
+    f.write_text(f"extends: hover\nduration_s: 6.0\nsettle_after_s: 2.0\nreference: {{altitude_m: {altitude_m}}}\n")
     return f
 
 
@@ -97,6 +97,30 @@ def test_restart_within_the_loss_timeout_takes_over_in_offboard(tmp_path):
         alt.stop()
         stats = sitl.stop()
     assert not stats["failsafe"]
+
+
+def test_the_reference_joins_from_where_the_vehicle_is(tmp_path):
+    """The new controller's scenario holds 1.2 m; the vehicle hovers at 1.0 m when it takes
+    over: the reference starts at 1.0 m and joins 1.2 m over 3 s, so the first setpoints ask
+    for no jump (no drop, no leap), and the vehicle ends at 1.2 m."""
+    with Sitl(tmp_path, "--loss-timeout", "3", scenario="hover") as sitl:
+        alt = Altimeter(sitl.gcs_port)
+        killed_at = fly_then_kill(sitl, tmp_path, alt)
+        time.sleep(0.2)
+        b = offboard(sitl.port, scenario_b(tmp_path, 1.2), tmp_path / "b")
+        out, err = b.communicate(timeout=60)
+        alt.stop()
+        sitl.stop()
+    assert b.returncode == 0, out + err
+    from gvac.apps.metrics import LOG_COLUMNS, read_log_csv
+    log = read_log_csv(tmp_path / "b" / "log.csv")
+    ref = log[:, LOG_COLUMNS.index("ref_z")]
+    assert abs(ref[0] - 1.0) < 0.01 and abs(ref[-1] - 1.2) < 1e-9
+    assert max(abs(a - b) for a, b in zip(ref[1:], ref[:-1])) < 0.2 / 3.0 * 1.875 * 0.004 * 1.01   # max slope of the blend
+    after = alt.altitude_between(killed_at, killed_at + 2.0)
+    assert min(after) > 0.95
+    errs = {k: v["max_abs_after_settle"] for k, v in json.loads((tmp_path / "b" / "metrics.json").read_text())["channels"].items()}
+    assert errs["z"] <= 1e-2
 
 
 def test_restart_after_the_failsafe_takes_over_from_the_hold(tmp_path):

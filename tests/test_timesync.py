@@ -50,10 +50,13 @@ def test_offset_from_the_shortest_exchange_and_delay_independent_of_the_split():
         clock.ns += down
         ages.append(ts.age_s(stamp_s, clock.ns))
         assert ages[-1] == pytest.approx((down + err) * 1e-9, abs=1e-9)
-    mean_rtt = sum(u + d for u, d in legs) / len(legs) * 1e-9
-    mean_age = sum(ages[-len(ts.ages):]) / len(ts.ages)
-    # age + up leg = mean round trip, to the rounding of the stamps
-    assert mean_age + ts.up_leg_s() == pytest.approx(mean_rtt, abs=1e-9)
+    # each sample's estimated delay, age + up leg, against its true one, down + the mean true
+    # up leg: they differ by nothing but the rounding of the stamps, whatever the offset error
+    mean_up = sum(u for u, _ in legs) / len(legs) * 1e-9
+    up = ts.up_leg_s()
+    for (_, down), age in zip(legs, ages):
+        assert age + up == pytest.approx(down * 1e-9 + mean_up, abs=1e-8)
+    assert abs(err) > 1e5                     # a real offset error (legs differ), cancelled above
     assert ts.realtime and ts.ready
 
 
@@ -91,5 +94,6 @@ def test_a_clock_step_restarts_the_window():
     exchange(ts, clock, -180 * MS, 5 * MS, 3 * MS)
     assert ts.clock_steps == 1
     assert ts.offset_ns() == pytest.approx(-180 * MS + MS, abs=1)
+    assert ts.realtime                       # one step is not a clock running at another rate
     exchange(ts, clock, -180 * MS, 9 * MS, 1 * MS)       # a slow one after it: no step
     assert ts.clock_steps == 1

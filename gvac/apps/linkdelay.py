@@ -15,6 +15,7 @@ class LinkDelay:
         self.sync = TimeSync()
         self._sent = -math.inf
         self.compute_s = 0.0                # mean computing time, sample arrival → setpoint sent
+        self._last = 0.0                    # the last delay estimate [s]
         self.horizons = Quantiles()         # the delay compensated at each flying step [s]
 
     def tick(self) -> None:
@@ -34,14 +35,19 @@ class LinkDelay:
     def horizon_s(self, stamp_s: float, arrived_ns: int) -> float:
         """The delay to compensate for the sample stamped ``stamp_s``: the configured value, or
         (auto) its age on arrival + computing + the mean up leg, once measured; 0 before that
-        and when the autopilot's clock is not real time (lockstep)."""
+        and when the autopilot's clock is not real time (lockstep); the last estimate while the
+        estimator re-acquires after a step of the autopilot's clock."""
         age = self.sync.age_s(stamp_s, arrived_ns)
         if self.setting is not None:
             return self.setting
-        up = self.sync.up_leg_s()
-        if age is None or up is None:
+        if not self.sync.realtime:
+            self._last = 0.0
             return 0.0
-        return max(0.0, age + self.compute_s + up)
+        up = self.sync.up_leg_s()
+        if age is None or up is None:      # not measured yet, or re-acquiring after a clock step:
+            return self._last              # the last estimate (0 before the first)
+        self._last = max(0.0, age + self.compute_s + up)
+        return self._last
 
     def computed(self, arrived_ns: int) -> None:
         """A setpoint was sent for the sample that arrived at ``arrived_ns``."""

@@ -4,10 +4,8 @@ The PX4 offboard sequence: wait for the autopilot's HEARTBEAT; ask for ATTITUDE_
 and LOCAL_POSITION_NED at the control rate (SET_MESSAGE_INTERVAL); answer every telemetry
 sample with a setpoint (idle until armed, so the stream is live before OFFBOARD is asked
 for); switch to OFFBOARD; arm; fly the scenario; land (NAV_LAND) and wait for the
-autopilot's disarm. Every command is checked against its COMMAND_ACK: resent every
-``ack_timeout_s`` until ``command_deadline_s`` (so that a lossy link costs time, not the
-flight: at 20 % loss each way one try fails with p = 0.36, and 30 tries all fail with
-p < 1e-13).
+autopilot's disarm. Every command is checked against its COMMAND_ACK, resent until a
+deadline (``gvac.apps.commands``).
 
 The link's delay is measured (TIMESYNC, ``mavlink_bridge.timesync``) and, with
 ``delay_compensation: auto``, the law acts on the state predicted to the time its setpoint
@@ -28,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, pin_peer
+from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, pin_peer, signed
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)
@@ -40,6 +38,7 @@ from ..law.controller import QuadrotorController
 from ..law.params import vehicle_model
 from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
+from .commands import PendingCommand
 from .guard import SetpointGuard
 from .inbox import Inbox
 from .linkdelay import LinkDelay
@@ -54,6 +53,7 @@ WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COM
                     mavlink.MAVLINK_MSG_ID_TIMESYNC, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS})
 STATE_KINDS = ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
+NON_FINITE_STOP = 25             # non-finite setpoints in a row (0.1 s at 250 Hz): a dead law
 MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
@@ -94,18 +94,6 @@ class OffboardResult:
     metrics: dict
 
 
-class _Command:
-    """One COMMAND_LONG in flight: resend on timeout, fail after the retries (an ``optional``
-    one is given up instead, and ``on_refused`` says so)."""
-
-    def __init__(self, command: int, params, name: str, on_refused=None):
-        self.command, self.params, self.name = command, list(params) + [0.0] * (7 - len(params)), name
-        self.sent_at = -math.inf
-        self.first_sent_at = math.inf
-        self.tries = 0
-        self.on_refused = on_refused
-
-
 class OffboardNode:
     def __init__(self, vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams,
                  options: OffboardOptions, control_rate_hz: float, log=print):
@@ -120,6 +108,7 @@ class OffboardNode:
         model = vehicle_model(vehicle)
         self.predictor = DelayPredictor(model, options.output) if self.delay_setting != 0.0 else None
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
+        self.hover_thrust_n = vehicle.mass_kg * vehicle.gravity_mps2    # level hover
         # before any socket: this also rejects an unknown output
         self.ctrl = make_controller(controller, model, options.output)
         # what the vehicle delivered of the last setpoint (torque path, GVAC)
@@ -147,30 +136,27 @@ class OffboardNode:
         self.telemetry = LinkMonitor(options.stale_timeout_s)
 
     # ---------------------------------------------------------------- link helpers
-    def send_command(self, c: _Command) -> None:
-        ts, tc = self.target
-        self.conn.mav.command_long_send(ts, tc, c.command, min(c.tries, 255), *c.params)
-        c.sent_at = time.monotonic()
-        if c.tries == 0:
-            c.first_sent_at = c.sent_at
-        c.tries += 1
-
     def wait_heartbeat(self) -> None:
         deadline = time.monotonic() + self.opt.heartbeat_timeout_s
         while time.monotonic() < deadline:
             self.heartbeat.tick()
             msg = self._recv(0.2)
-            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
+            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID \
+                    and self.trusted(msg):
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
                 pin_peer(self.conn, getattr(msg, "_rx_addr", None))     # it alone, from now on
-                self.found.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                self.found.mode = px4_mode_of(msg.custom_mode)
+                self.found.observe(msg, self.limits.thrust_max_n)
                 self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
                          f"({'PX4' if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
                          f"{self.opt.connect}")
                 return
         raise OffboardError(f"no autopilot HEARTBEAT on {self.opt.connect} within "
                             f"{self.opt.heartbeat_timeout_s:.0f} s")
+
+    def trusted(self, msg) -> bool:
+        """With a key, only a signed message may choose the autopilot or move the state
+        machine (heartbeats may come unsigned, so anyone could send one)."""
+        return self.opt.signing_key is None or signed(msg)
 
     def survey(self) -> str:
         """Look at the vehicle before sending anything (``gvac.apps.takeover``): "start" or
@@ -180,22 +166,14 @@ class OffboardNode:
         while time.monotonic() < deadline and (f.landed_state is None or f.applied_thrust_n is None):
             self.heartbeat.tick()
             msg = self._recv(0.05)
-            if msg is None or (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
-                continue
-            kind = msg.get_type()
-            if kind == "EXTENDED_SYS_STATE":
-                f.landed_state = msg.landed_state
-            elif kind == "ATTITUDE_TARGET" and math.isfinite(msg.thrust):
-                f.applied_thrust_n = min(max(msg.thrust, 0.0), 1.0) * self.limits.thrust_max_n
-            elif kind == "HEARTBEAT":
-                f.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                f.mode = px4_mode_of(msg.custom_mode)
+            if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target \
+                    and self.trusted(msg):
+                f.observe(msg, self.limits.thrust_max_n)
         action, why = decide(f, self.opt.takeover)
         if action == "refuse":
             raise OffboardError(why, code=EXIT_REFUSED)
         if action == "takeover":
-            thrust = f.applied_thrust_n if f.applied_thrust_n is not None else \
-                self.limits.thrust_max_n * 0.5
+            thrust = f.applied_thrust_n if f.applied_thrust_n is not None else self.hover_thrust_n
             self.bridge = (thrust, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
             self.say(f"[offboard] taking over a vehicle flying in {f.mode_name()}: holding "
                      f"{thrust:.2f} N level until the law starts")
@@ -204,6 +182,9 @@ class OffboardNode:
     # ---------------------------------------------------------------- setpoints
     def send_setpoint(self, t_stamp: float, thrust_n: float, torque, rates) -> None:
         safe = self.guard.check(thrust_n, torque, rates)
+        if self.guard.run_non_finite >= NON_FINITE_STOP:
+            raise OffboardError(f"the law gave no finite setpoint for {NON_FINITE_STOP} steps: stopped "
+                                "commanding; the autopilot's failsafe takes over", code=3)
         if safe is None:
             return
         thrust_n, torque, rates = safe
@@ -232,11 +213,11 @@ class OffboardNode:
         gc.set_threshold(50_000, 50, 100)
         period_us = 1e6 / self.control_rate_hz
         pending = [
-            _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
-            _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
+            PendingCommand(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
+            PendingCommand(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
         ]
         if self.report.enabled:
-            pending.append(_Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+            pending.append(PendingCommand(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                                        [mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, period_us],
                                        "stream ACTUATOR_OUTPUT_STATUS", self.report.refused))
         phase = "streams"
@@ -244,7 +225,7 @@ class OffboardNode:
         prestream_from = None
         t_start = None
         t_land = None
-        cmd: _Command | None = None
+        cmd: PendingCommand | None = None
         scen = self.scenario
         wall0 = time.perf_counter()
         wall = math.nan
@@ -255,16 +236,15 @@ class OffboardNode:
             # the command in flight: send, resend, or give up
             if cmd is None and pending:
                 cmd = pending.pop(0)
-            now = time.monotonic()
-            if cmd is not None and now - cmd.sent_at > self.opt.ack_timeout_s:
-                if now - cmd.first_sent_at > self.opt.command_deadline_s:
+            if cmd is not None and cmd.due(self.opt.ack_timeout_s):
+                if cmd.expired(self.opt.command_deadline_s):
                     if cmd.on_refused is not None:
                         cmd.on_refused(f"no COMMAND_ACK within {self.opt.command_deadline_s:g} s")
                         cmd = None
                         continue
                     raise OffboardError(f"{cmd.name}: no COMMAND_ACK within "
                                         f"{self.opt.command_deadline_s:g} s ({cmd.tries} tries)")
-                self.send_command(cmd)
+                cmd.send(self.conn, self.target)
             msg = self._recv(0.05)
             # stale: no new state for the timeout, whatever else still arrives (heartbeats);
             # judged only when nothing is waiting, so that a process that was not scheduled
@@ -296,7 +276,7 @@ class OffboardNode:
                 if done.command == mavlink.MAV_CMD_DO_SET_MODE and takeover:
                     phase = "flying"                  # armed already: no arming
                 elif done.command == mavlink.MAV_CMD_DO_SET_MODE:
-                    pending.append(_Command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
+                    pending.append(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
                     phase = "arming"
                 elif done.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                     phase = "flying"
@@ -311,7 +291,7 @@ class OffboardNode:
                 self.say(f"[offboard] autopilot says: {msg.text}")
                 continue
             if kind == "HEARTBEAT" and self.target and msg.get_srcSystem() == self.target[0] \
-                    and msg.get_srcComponent() == self.target[1]:
+                    and msg.get_srcComponent() == self.target[1] and self.trusted(msg):
                 self.autopilot_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.autopilot_mode = px4_mode_of(msg.custom_mode)
                 self.armed_seen |= self.autopilot_armed
@@ -339,6 +319,8 @@ class OffboardNode:
             self.telemetry.heard()
             arrived_ns = time.monotonic_ns()
             horizon = self.delay.horizon_s(state.time_s, arrived_ns)
+            if self.predictor is not None:
+                horizon = self.predictor.horizon(horizon)      # one horizon for state, reference, record
             # one telemetry sample → one setpoint
             if phase == "flying" and t_start is None:
                 t_start = state.time_s
@@ -350,14 +332,14 @@ class OffboardNode:
                     ref_at = JoinedReference(scen.reference, -state.p_ned_m[2],
                                              frames.quat_to_euler(state.q_ned_frd), self.opt.join_s)
                 if self.predictor is not None:
-                    self.predictor.reset()
+                    self.predictor.reset(self.bridge[0])       # the thrust held until now
                 wall0 = time.perf_counter()
                 self.say(f"[offboard] flying the scenario from t={t_start:.3f} s")
             if phase in ("flying", "land-requested"):
                 t = state.time_s - t_start
                 if phase == "flying" and t >= scen.duration_s - 1e-9:
                     wall = time.perf_counter() - wall0
-                    pending.append(_Command(mavlink.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
+                    pending.append(PendingCommand(mavlink.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
                     phase = "land-requested"      # fly the last reference until AUTO.LAND
                     t_land = state.time_s
                 ref = ref_at(min(t, scen.duration_s))
@@ -375,7 +357,8 @@ class OffboardNode:
                     self.delay.horizons.append(horizon)
                     self.rows.append(log_row(t, ref, shifted, c, status))
             else:
-                self.send_setpoint(state.time_s, *self.bridge)
+                if phase != "landing":      # in AUTO.LAND nothing: no stream for OFFBOARD to find
+                    self.send_setpoint(state.time_s, *self.bridge)
                 if phase == "streams" and cmd is None and not pending and takeover \
                         and self.found.mode == (MAIN_OFFBOARD, 0):
                     phase = "flying"              # in OFFBOARD already: the law at the next sample
@@ -383,7 +366,7 @@ class OffboardNode:
                     phase = "prestream"
                     prestream_from = state.time_s
                 elif phase == "prestream" and state.time_s - prestream_from >= self.opt.prestream_s:
-                    pending.append(_Command(mavlink.MAV_CMD_DO_SET_MODE,
+                    pending.append(PendingCommand(mavlink.MAV_CMD_DO_SET_MODE,
                                             [mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0], "OFFBOARD"))
                     phase = "offboard-requested"
                 elif phase == "landing" and t_land is not None and state.time_s - t_land > self.opt.land_timeout_s:

@@ -71,6 +71,8 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     setting = delay_setting(controller.delay_compensation)
     horizon = scenario.latency_s if setting is None else setting
     predictor = DelayPredictor(model, output) if horizon > 0.0 else None
+    if predictor is not None:
+        horizon = predictor.horizon(horizon)
     rate_loop = RateLoop(Px4Gains(), plant.vehicle) if output == "rates" else None
     current = None
     feedback = isinstance(ctrl, QuadrotorController)

@@ -8,34 +8,35 @@ at what it finds (HEARTBEAT: armed, mode; EXTENDED_SYS_STATE: landed state; ATTI
 the thrust applied now) and decides:
 
 - on the ground, or disarmed: the ordinary start (idle stream, OFFBOARD, arm, the scenario);
-- in the air in OFFBOARD or in the autopilot's hold (AUTO.LOITER): take over. Every setpoint
+- in the air in OFFBOARD, or in the autopilot's hold (AUTO.LOITER) while it reports the
+  failsafe (HEARTBEAT system_status CRITICAL, as PX4 does): take over. Every setpoint
   before the law's continues the applied thrust with zero body rates or torques (level,
   hovering: what a held setpoint of the ``hover`` scenario is); OFFBOARD is asked for if the
   vehicle is not in it, the arming is skipped; the law starts from the measured state (its
   command filters at the measured rates) and the reference starts where the vehicle is and
   joins the scenario's reference over ``join_s`` with a quintic blend (position, rate and
   acceleration continuous);
-- in the air in a pilot's mode (manual, stabilised, altitude, position, acro) or in another
-  automatic mode (take-off, land, return, mission): never taken over;
+- in the air in a pilot's mode (manual, stabilised, altitude, position, acro), in a hold
+  someone chose (AUTO.LOITER without the failsafe) or in another automatic mode (take-off,
+  land, return, mission): never taken over;
 - with ``--no-takeover``, any vehicle in the air is refused.
 
 Refusals exit with status 4 and say why.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import (
-    MAIN_AUTO, MAIN_OFFBOARD, MODE_NAMES, SUB_AUTO_LOITER)
+    MAIN_AUTO, MAIN_OFFBOARD, MODE_NAMES, SUB_AUTO_LOITER, px4_mode_of)
 
 from ..law.controller import Reference
 from .scenario import ReferenceParams, reference_at
 
 EXIT_REFUSED = 4
-IN_AIR_STATES = (mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKEOFF,
-                 mavlink.MAV_LANDED_STATE_LANDING)
 
 
 @dataclass
@@ -43,14 +44,27 @@ class Found:
     """What the controller finds at start."""
     armed: bool = False
     mode: tuple[int, int] = (0, 0)          # PX4 (main, sub)
+    failsafe: bool = False                  # HEARTBEAT system_status CRITICAL (PX4's failsafe)
     landed_state: int | None = None         # MAV_LANDED_STATE, None until heard
     applied_thrust_n: float | None = None   # ATTITUDE_TARGET's thrust, None until heard
 
     @property
     def in_air(self) -> bool:
-        if self.landed_state is None:        # not heard: an armed vehicle may be flying
-            return self.armed
-        return self.landed_state in IN_AIR_STATES
+        if self.landed_state in (None, mavlink.MAV_LANDED_STATE_UNDEFINED):
+            return self.armed                # not known: an armed vehicle may be flying
+        return self.landed_state != mavlink.MAV_LANDED_STATE_ON_GROUND
+
+    def observe(self, msg, thrust_max_n: float) -> None:
+        """Take what ``msg`` (from the autopilot, trusted) says about the vehicle."""
+        kind = msg.get_type()
+        if kind == "EXTENDED_SYS_STATE":
+            self.landed_state = msg.landed_state
+        elif kind == "ATTITUDE_TARGET" and math.isfinite(msg.thrust):
+            self.applied_thrust_n = min(max(msg.thrust, 0.0), 1.0) * thrust_max_n
+        elif kind == "HEARTBEAT":
+            self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode = px4_mode_of(msg.custom_mode)
+            self.failsafe = msg.system_status == mavlink.MAV_STATE_CRITICAL
 
     def mode_name(self) -> str:
         return MODE_NAMES.get(self.mode, f"custom mode {self.mode}")
@@ -63,10 +77,13 @@ def decide(found: Found, takeover_allowed: bool) -> tuple[str, str | None]:
     if not takeover_allowed:
         return "refuse", (f"the vehicle is armed in the air ({found.mode_name()}) and --no-takeover "
                           "was given: not taking it over")
-    if found.mode == (MAIN_OFFBOARD, 0) or found.mode == (MAIN_AUTO, SUB_AUTO_LOITER):
+    if found.mode == (MAIN_OFFBOARD, 0):
         return "takeover", None
-    return "refuse", (f"the vehicle is in the air in {found.mode_name()}: a pilot's or the autopilot's "
-                      "own mode is never taken over")
+    if found.mode == (MAIN_AUTO, SUB_AUTO_LOITER) and found.failsafe:
+        return "takeover", None              # the failsafe's hold, not a hold someone chose
+    return "refuse", (f"the vehicle is in the air in {found.mode_name()}"
+                      f"{'' if found.failsafe else ' (no failsafe)'}: a pilot's, an operator's or the "
+                      "autopilot's own mode is never taken over")
 
 
 def _blend(s: float) -> tuple[float, float, float]:

@@ -51,10 +51,12 @@ class DelayPredictor:
         self.rate_loop = RateLoop(gains or Px4Gains(), model) if output == "rates" else None
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, thrust_n: float = 0.0) -> None:
+        """Start afresh, the vehicle driven by ``thrust_n`` level (zero torques or rates):
+        0 for a start on the ground, the held thrust for a take-over in the air."""
         self.schedule: deque = deque()       # (t_apply, command) not yet in force at self.t
-        self.current: tuple | None = None    # (thrust, a, b, c) in force at self.t
-        self.w = [0.0, 0.0, 0.0, 0.0]        # delivered thrust [N] and torques [N·m] at self.t
+        self.current: tuple | None = (thrust_n, 0.0, 0.0, 0.0) if thrust_n else None
+        self.w = [thrust_n, 0.0, 0.0, 0.0]   # delivered thrust [N] and torques [N·m] at self.t
         self.t: float | None = None
         if self.rate_loop is not None:
             self.rate_loop.reset()
@@ -99,10 +101,16 @@ class DelayPredictor:
         for i in range(4):
             self.w[i] += a * (target[i] - self.w[i])
 
+    def horizon(self, horizon_s: float) -> float:
+        """The horizon used: ``horizon_s`` within [0, max_horizon_s] (the caller evaluates the
+        reference and records the command at the same one)."""
+        return min(max(horizon_s, 0.0), self.max_horizon_s)
+
     def predict(self, state: VehicleState, horizon_s: float) -> VehicleState:
-        """``state`` (measured at its time) carried ``horizon_s`` ahead; at 0 it is returned."""
+        """``state`` (measured at its time) carried ``horizon_s`` ahead (capped, see
+        ``horizon``); at 0 it is returned."""
         self._advance_to(state.time_s, state.omega_frd_radps)
-        h_total = min(max(horizon_s, 0.0), self.max_horizon_s)
+        h_total = self.horizon(horizon_s)
         if h_total <= 0.0:
             return state
         m = self.m
