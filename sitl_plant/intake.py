@@ -17,9 +17,10 @@ from mavlink_bridge.messages import (
     InvalidMessage, Limits, bad_data_kind, decode_attitude_target, decode_torque_setpoint, is_unknown_id)
 
 from .endpoint import UdpEndpoint
+from .gcs import GCS_KINDS
 
 # taken without a target check and without effect (ground-station chatter)
-IGNORED = frozenset({"HEARTBEAT", "SYSTEM_TIME", "PARAM_REQUEST_LIST", "PING"})
+IGNORED = frozenset({"HEARTBEAT", "SYSTEM_TIME"})
 COMMANDS = frozenset({"COMMAND_LONG", "COMMAND_INT"})
 
 
@@ -41,6 +42,7 @@ class Counters:
     duplicate: int = 0                   # an exact repeat of the applied one: not applied
     from_future: int = 0                 # stamped after the newest sample sent: invalid
     timesync: int = 0                    # TIMESYNC requests answered
+    params_set: int = 0                  # PARAM_SETs applied
     peer_refused: int = 0                # unsigned HEARTBEATs on a signed link: not a new peer
     lockstep_missed: int = 0
     realtime_overruns: int = 0
@@ -87,7 +89,8 @@ class Intake:
         return ts in (0, self.system_id) and tc in (0, self.component_id)
 
     def classify(self, msg) -> tuple[str, object]:
-        """("ignored", None), ("timesync", msg), ("command", msg), ("setpoint", (setpoint,
+        """("ignored", None), ("timesync", msg), ("command", msg), ("gcs", msg) (the ground
+        station's protocols, ``gcs``), ("setpoint", (setpoint,
         stamp [µs])), ("unsupported", None) or ("rejected", reason or None) (the last two
         counted). SET_ATTITUDE_TARGET's stamp is time_boot_ms, so its µs end in 000."""
         kind = msg.get_type()
@@ -101,6 +104,8 @@ class Intake:
         if kind in COMMANDS:
             self.count.commands += 1
             return "command", msg
+        if kind in GCS_KINDS:
+            return "gcs", msg
         if kind == "SET_ACTUATOR_CONTROL_TARGET":
             decode, stamp_us = decode_torque_setpoint, msg.time_usec
         elif kind == "SET_ATTITUDE_TARGET":

@@ -31,6 +31,13 @@ class OnboardLoops:
         self._arm_count = commander.arm_count
         self._mode_count = commander.mode_count
 
+    def set_gains(self, gains: Px4Gains) -> None:
+        """New gains (a PARAM_SET), in force from the next physics step; integrators kept."""
+        self.gains = gains
+        self.rate_loop.g = gains
+        self.rate_loop.pid.g = gains
+        self.pos_ctrl.g = gains
+
     def _sync(self) -> None:
         """Integrators start afresh at each arming (all loops) and mode change (position)."""
         c = self.commander

@@ -32,7 +32,9 @@ from .endpoint import UdpEndpoint
 from .intake import Counters, Intake
 from .onboard import OnboardLoops
 from .plant import Plant
-from .streams import GCS_STREAMS, MAX_SAMPLE_HZ, OFFBOARD_STREAMS, REQUESTABLE, SAMPLE_ID, STREAMABLE, Telemetry
+from .gcs import GroundProtocols
+from .params import Params
+from .streams import GCS_STREAMS, OFFBOARD_STREAMS, REQUESTABLE, SAMPLE_ID, Telemetry, set_interval
 
 
 @dataclass
@@ -90,6 +92,8 @@ class SitlServer:
         self.telemetry = Telemetry(plant, self.commander, self.onboard, options.home, limits)
         self.count = Counters()
         self.intake = Intake(self.count, options.system_id, options.component_id, limits)
+        self.params = Params(self.commander, self.onboard, options.system_id)
+        self.gcs = GroundProtocols(self.params, self.count, self.log)
         self.samples = SampleBook()
         self.pacer = Pacer(self, options.lockstep, options.lockstep_wait_s, options.lockstep_spin_s,
                            self.phys_hz)
@@ -219,6 +223,8 @@ class SitlServer:
             return self.on_command(link, msg)
         if verdict == "setpoint":
             return self.on_setpoint(*payload, (msg.get_srcSystem(), msg.get_srcComponent()))
+        if verdict == "gcs":
+            return self.gcs.handle(link, msg)
         if verdict == "timesync":
             self.on_timesync(link, payload)
             return True
@@ -305,6 +311,8 @@ class SitlServer:
             mavlink.MAV_CMD_NAV_TAKEOFF: lambda p: cmdr.takeoff(p[6]),
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: lambda p: self.cmd_message_interval(link, p),
             mavlink.MAV_CMD_REQUEST_MESSAGE: lambda p: self.cmd_request_message(link, p),
+            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self.cmd_request_message(
+                link, [float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)]),
         }.get(cmd)
         if handler is None:
             self.ack(link, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
@@ -329,26 +337,12 @@ class SitlServer:
         return result
 
     def cmd_message_interval(self, link: UdpEndpoint, p) -> int:
-        mid, interval_us = p[0], p[1]
-        if not (math.isfinite(mid) and math.isfinite(interval_us)):
-            raise InvalidCommand(f"message {mid}, interval {interval_us} µs: not finite")
-        if int(mid) not in STREAMABLE:
-            return mavlink.MAV_RESULT_DENIED
-        mid = int(mid)
-        if interval_us == 0:
-            hz = link.schedule.defaults.get(mid, 0.0)
-        elif interval_us < 0:
-            hz = 0.0
-        else:
-            hz = 1e6 / interval_us
-            if hz > self.phys_hz:
-                return mavlink.MAV_RESULT_DENIED
-            if mid == SAMPLE_ID and hz > MAX_SAMPLE_HZ:
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Samples above {MAX_SAMPLE_HZ:g} Hz: "
-                                "ms stamps would collide")
-                return mavlink.MAV_RESULT_DENIED
-        link.schedule.set_rate(mid, hz, self.plant.steps)
-        return mavlink.MAV_RESULT_ACCEPTED
+        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+            raise InvalidCommand(f"message {p[0]}, interval {p[1]} µs: not finite")
+        result, warning = set_interval(link.schedule, int(p[0]), p[1], self.phys_hz, self.plant.steps)
+        if warning:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, warning)
+        return result
 
     def cmd_request_message(self, link: UdpEndpoint, p) -> int:
         mid = p[0]

@@ -12,7 +12,16 @@ from .commander import Commander
 from .dynamics import derivative, rotor_wrench
 from .plant import Plant
 
-PX4_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255      # v1.14.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+# PX4 v1.13.3 (FIRMWARE_VERSION_TYPE_OFFICIAL): the last PX4 that takes SET_ACTUATOR_CONTROL_TARGET,
+# which this SITL takes (v1.14 removed it)
+PX4_VERSION = (1 << 24) | (13 << 16) | (3 << 8) | 255
+SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+           | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+           | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
+BATTERY_MV = 16200         # 4S, as the SYS_STATUS of PX4's SITL
 
 # PX4's onboard-link defaults [Hz] (SPEC §6) and a lighter ground-station set
 OFFBOARD_STREAMS = {
@@ -21,13 +30,16 @@ OFFBOARD_STREAMS = {
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 5.0, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
     mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0, mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
-    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0,
+    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0, mavlink.MAVLINK_MSG_ID_VFR_HUD: 10.0,
 }
 GCS_STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 20.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0, mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5, mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 5.0,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: 4.0,
 }
 STREAMABLE = set(OFFBOARD_STREAMS)
 STATE_MSGS = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0, mavlink.MAVLINK_MSG_ID_ATTITUDE: 1,
@@ -37,6 +49,27 @@ REQUESTABLE = STREAMABLE | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MA
 SAMPLE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION   # the lockstep sample
 MAX_SAMPLE_HZ = 1000.0     # samples are stamped in ms (time_boot_ms): faster ones would collide
 NEVER = 1 << 62
+
+
+def set_interval(schedule: "StreamSchedule", mid: int, interval_us: float, phys_hz: float,
+                 now_step: int) -> tuple[int, str | None]:
+    """MAV_CMD_SET_MESSAGE_INTERVAL on one link: (MAV_RESULT, a warning to say or None). 0 µs is
+    the link's default rate, < 0 stops the stream; faster than physics, or samples above 1 kHz
+    (ms stamps would collide), are denied."""
+    if mid not in STREAMABLE:
+        return mavlink.MAV_RESULT_DENIED, None
+    if interval_us == 0:
+        hz = schedule.defaults.get(mid, 0.0)
+    elif interval_us < 0:
+        hz = 0.0
+    else:
+        hz = 1e6 / interval_us
+        if hz > phys_hz:
+            return mavlink.MAV_RESULT_DENIED, None
+        if mid == SAMPLE_ID and hz > MAX_SAMPLE_HZ:
+            return mavlink.MAV_RESULT_DENIED, f"Samples above {MAX_SAMPLE_HZ:g} Hz: ms stamps would collide"
+    schedule.set_rate(mid, hz, now_step)
+    return mavlink.MAV_RESULT_ACCEPTED, None
 
 
 def _sample_last(item) -> bool:
@@ -163,7 +196,27 @@ class Telemetry:
                                            1013.25 - 0.12 * (-s.p_ned_m[2]), 0.0, -s.p_ned_m[2],
                                            25.0, 0x1FFF, 0)]
         if mid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            return [mav.sys_status_encode(0, 0, 0, 100, 16200, 1000, 100, 0, 0, 0, 0, 0, 0)]
+            # present, enabled and healthy: the SITL's sensors are simulated and never fail
+            return [mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 100, BATTERY_MV, 1000, 100,
+                                          0, 0, 0, 0, 0, 0)]
+        if mid == mavlink.MAVLINK_MSG_ID_BATTERY_STATUS:
+            cell = BATTERY_MV // 4
+            return [mav.battery_status_encode(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
+                                              2500, [cell] * 4 + [65535] * 6, 1000, -1, -1, 100)]
+        if mid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
+            s = self.measurement()
+            lat, lon, alt = self.global_position(s.p_ned_m)
+            v = s.v_ned_mps
+            cog = int(round(math.degrees(math.atan2(v[1], v[0])) % 360 * 100)) if math.hypot(v[0], v[1]) > 0.1 else 65535
+            return [mav.gps_raw_int_encode(int(p.t * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 70, 100,
+                                           int(round(math.hypot(v[0], v[1]) * 100)), cog, 12)]
+        if mid == mavlink.MAVLINK_MSG_ID_VFR_HUD:
+            s = self.measurement()
+            v = s.v_ned_mps
+            yaw = frames.quat_to_euler(s.q_ned_frd)[2]
+            throttle = int(round(100 * frames.normalize_thrust(self.onboard.applied_thrust, self.limits.thrust_max_n)))
+            return [mav.vfr_hud_encode(0.0, math.hypot(v[0], v[1]), int(round(math.degrees(yaw))) % 360,
+                                       throttle, -s.p_ned_m[2] + self.home[2], -v[2])]
         if mid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             landed = mavlink.MAV_LANDED_STATE_ON_GROUND if p.landed else mavlink.MAV_LANDED_STATE_IN_AIR
             return [mav.extended_sys_state_encode(0, landed)]
@@ -196,7 +249,7 @@ class Telemetry:
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
+                    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
             return [mav.autopilot_version_encode(caps, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
                                                  [0] * 8, 0, 0, 0x4756414300000001, [0] * 18)]
         if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:

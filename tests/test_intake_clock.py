@@ -21,13 +21,12 @@ def quiet(*a, **k):
 
 
 def ground_station_traffic(mav) -> list[bytes]:
-    """What a MAVProxy or QGroundControl sends on connect that this SITL does not implement."""
+    """What a MAVProxy or QGroundControl sends on connect that this SITL does not implement
+    (the parameter, mission and FTP protocols it does answer: tests/test_gcs.py)."""
     return [m.pack(mav) for m in (
-        mav.param_request_read_encode(1, 1, b"COM_OF_LOSS_T", -1),
-        mav.mission_request_list_encode(1, 1, 0),
         mav.request_data_stream_encode(1, 1, 0, 4, 1),
-        mav.file_transfer_protocol_encode(0, 1, 1, [0] * 251),
         mav.rc_channels_override_encode(1, 1, *([65535] * 8)),
+        mav.mission_item_int_encode(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0),
     )]
 
 

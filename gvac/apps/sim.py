@@ -57,10 +57,12 @@ def make_plant(vehicle: VehicleParams, scenario: ScenarioParams, physics_rate_hz
 def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams, *,
              physics_rate_hz: float | None = None, control_rate_hz: float | None = None,
              output: str = "torque", progress: bool = False,
-             names: tuple[str, str] = ("", "")) -> SimResult:
+             names: tuple[str, str] = ("", ""),
+             autopilot_gains: Px4Gains | None = None) -> SimResult:
     """Fly ``scenario`` in process. ``output``: "torque" sends the law's thrust and torques to
     the mixer; "rates" sends thrust and body-rate setpoints through the SITL's PX4-style rate
-    loop (the same code the SITL runs for SET_ATTITUDE_TARGET), at the physics rate."""
+    loop (the same code the SITL runs for SET_ATTITUDE_TARGET), at the physics rate, with
+    ``autopilot_gains`` (PX4's defaults if None: what a PARAM_SET changes on the SITL)."""
     phys_hz = physics_rate_hz or scenario.physics_rate_hz
     ctrl_hz = control_rate_hz or scenario.control_rate_hz
     ratio = steps_per_control(phys_hz, ctrl_hz)
@@ -73,7 +75,7 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     predictor = DelayPredictor(model, output) if horizon > 0.0 else None
     if predictor is not None:
         horizon = predictor.horizon(horizon)
-    rate_loop = RateLoop(Px4Gains(), plant.vehicle) if output == "rates" else None
+    rate_loop = RateLoop(autopilot_gains or Px4Gains(), plant.vehicle) if output == "rates" else None
     current = None
     feedback = isinstance(ctrl, QuadrotorController)
     delivered = None
