@@ -4,8 +4,7 @@ A datagram that does not parse, carries an unknown message, targets another vehi
 unsigned on a signed link, or holds NaN/Inf or out-of-range fields is counted by kind and
 dropped (``rejected``: reported in STATUSTEXT); only what passes reaches the server as a
 command or a setpoint. A valid message of the common dialect that this vehicle does not
-implement (a ground station's PARAM_REQUEST_READ, MISSION_REQUEST_LIST, FILE_TRANSFER_PROTOCOL,
-…) is ordinary traffic, not an attack: counted as ``unsupported``, without effect and without
+implement (a ground station's REQUEST_DATA_STREAM, RC_CHANNELS_OVERRIDE, …) is ordinary traffic, not an attack: counted as ``unsupported``, without effect and without
 a warning.
 """
 from __future__ import annotations
