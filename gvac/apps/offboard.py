@@ -250,6 +250,9 @@ class OffboardNode:
             # judged only when nothing is waiting, so that a process that was not scheduled
             # for a while reads its backlog of fresh telemetry before it judges
             if msg is None or (msg.get_type() not in STATE_KINDS and not self.inbox.backlog()):
+                # in lockstep (the autopilot's clock not real time) the plant waits for us and
+                # falls back to real time by itself after its own wait: be as patient as that
+                self.telemetry.timeout_s = self.opt.stale_timeout_s * (1.0 if self.delay.sync.realtime else 3.0)
                 if self.telemetry.lost():
                     raise OffboardError(
                         f"telemetry stale for {self.telemetry.silence_s():.2f} s (last stamp "
