@@ -102,6 +102,7 @@ class SitlServer:
         # senders (system, component) that stamp setpoints with our samples' time: the number
         # of their setpoints in a row that matched a sample (LATCH_MATCHES: latched for good)
         self.stamp_matches: dict[tuple[int, int], int] = {}
+        self._owner_t: float | None = None   # sim time of the last setpoint applied by stamp
         self._hb_wall = 0.0
         self._hb_step = -10**9
         self._last_reject_report = (0.0, 0)
@@ -238,15 +239,21 @@ class SitlServer:
         stamps are samples' tell): one stamped after the newest sample sent is invalid (False:
         counted as rejected, releases no lockstep wait); one stamped at or before the one
         applied is not applied (an exact repeat counts as ``duplicate``, anything else as
-        ``reordered``: late, or overtaken on the link). Other senders' setpoints apply in the
-        order they arrive, as PX4 applies them (clients stamp 0 or their own clock)."""
+        ``reordered``: late, or overtaken on the link). While such a sender streams, another
+        sender's setpoints are judged by the same stamps (a stranger cannot slip one in); when
+        none does, setpoints apply in the order they arrive, as PX4 applies them (clients stamp
+        0 or their own clock)."""
         c = self.count
         newest_ms = self.samples.last_sample_ms
         n = self.stamp_matches.get(sender, 0)
         if n < LATCH_MATCHES:
             sample = stamp_us % 1000 == 0 and stamp_us // 1000 in self.samples.sample_wall
             n = self.stamp_matches[sender] = n + 1 if sample else 0
-        if n < LATCH_MATCHES:
+        # while a stamped sender streams (a setpoint of its within stream_live_s), it owns the
+        # setpoint: everyone's is judged by its stamps; once it is quiet, others get arrival order
+        owned = self._owner_t is not None and self.t - self._owner_t <= self.opt.stream_live_s
+        judged = n >= LATCH_MATCHES or owned
+        if not judged:
             c.in_arrival_order += 1
         elif stamp_us > 1000 * (newest_ms if newest_ms is not None else self.time_ms()):
             c.from_future += 1
@@ -265,6 +272,7 @@ class SitlServer:
         self.setpoint = sp
         if n >= LATCH_MATCHES:          # only a trusted stamp sets the bar for the next one
             self.setpoint_stamp_us = stamp_us
+            self._owner_t = self.t
         if self.commander.offboard:
             c.setpoints_applied += 1
         else:

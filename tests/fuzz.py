@@ -1,5 +1,6 @@
 """A seeded MAVLink fuzzer for the SITL's intake: each datagram it builds comes with the counter
-it must land in, so a test can demand exact counts (tests/test_fuzz.py).
+it must land in, so a test can demand exact counts (tests/test_fuzz.py; a longer run:
+bench/bench_fuzz.py).
 
 Classes (signing off: only content that must be refused, since a valid unsigned command is
 legitimate there):

@@ -27,12 +27,14 @@ def sitl_port(sitl) -> int:
     raise AssertionError("the SITL did not say its port")
 
 
-def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=None):
+def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=None, spread_s: float = 20.0):
+    """Fly `paper` in real time while the fuzzer's datagrams (at least ``n_messages``
+    messages) go to the SITL's offboard port in bursts, spread over ``spread_s``."""
     datagrams = []
     while fuzzer.messages < n_messages:
         datagrams.append(fuzzer.datagram())
     scen = tmp_path / "short.yaml"
-    scen.write_text("extends: paper\nduration_s: 24.0\n")
+    scen.write_text(f"extends: paper\nduration_s: {spread_s + 4.0}\n")
     with Sitl(tmp_path, *sitl_args) as sitl:
         port = sitl_port(sitl)
         extra = ["--signing-key", str(key)] if key else []
@@ -45,12 +47,12 @@ def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=No
         time.sleep(1.0)
         fz = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         t0 = time.monotonic()
-        for i in range(0, len(datagrams), 100):            # bursts of 100 datagrams, over 20 s
+        for i in range(0, len(datagrams), 100):            # bursts of 100 datagrams
             for d in datagrams[i:i + 100]:
                 fz.sendto(d, ("127.0.0.1", port))
-            time.sleep(max(0.0, t0 + 20.0 * (i + 100) / len(datagrams) - time.monotonic()))
+            time.sleep(max(0.0, t0 + spread_s * (i + 100) / len(datagrams) - time.monotonic()))
         fz.close()
-        out, err = ctl.communicate(timeout=90)
+        out, err = ctl.communicate(timeout=90 + spread_s)
         stats = sitl.stop()
     assert ctl.returncode == 0, out + err
     met = json.loads((tmp_path / "o" / "metrics.json").read_text())

@@ -197,9 +197,9 @@ def test_streams_of_one_rate_sample_the_same_instants():
 
 
 def test_a_client_on_its_own_clock_is_not_judged_by_another_senders_stamps():
-    """After a sample-stamped controller (latched by 3 setpoints in a row answering samples),
-    a client stamping its own uptime (as MAVSDK does) still gets arrival order, not
-    'from_future' or 'reordered'; and one matching stamp does not latch a sender."""
+    """A sample-stamped controller (latched by 3 setpoints in a row answering samples) owns
+    the setpoint while it streams; once it is quiet, a client stamping its own uptime (as MAVSDK
+    does) gets arrival order, not 'from_future' or 'reordered'."""
     srv = SitlServer(Plant(VehicleParams()), SitlOptions(offboard_local_port=0, gcs_remote=None), log=quiet)
     try:
         ctl, other = codec(255, 190), codec(245, 1)
@@ -209,8 +209,15 @@ def test_a_client_on_its_own_clock_is_not_judged_by_another_senders_stamps():
         assert srv.count.in_arrival_order == 2 and srv.count.setpoints_not_offboard == 4
         srv.on_datagram(srv.links[0], setpoint_datagram(ctl, 1000), ("127.0.0.1", 9))
         assert srv.count.reordered == 1                       # the latched one: too old
-        for stamp in (987_654, 5, 987_700):                   # the other client's own clock
+        # while the stamped controller streams, the other client's setpoints are judged by its
+        # stamps: its own clock's are in the future, or too old; none applied
+        srv.on_datagram(srv.links[0], setpoint_datagram(other, 987_654), ("127.0.0.1", 10))
+        srv.on_datagram(srv.links[0], setpoint_datagram(other, 5), ("127.0.0.1", 10))
+        assert srv.count.from_future == 1 and srv.count.reordered == 2
+        for _ in range(600):                                  # 0.6 s of quiet from the controller
+            srv.plant.step()
+        for stamp in (987_654, 5, 987_700):                   # now: arrival order, as PX4
             srv.on_datagram(srv.links[0], setpoint_datagram(other, stamp), ("127.0.0.1", 10))
-        assert srv.count.in_arrival_order == 5 and srv.count.from_future == 0 and srv.count.reordered == 1
+        assert srv.count.in_arrival_order == 5 and srv.count.from_future == 1 and srv.count.reordered == 2
     finally:
         srv.close()
