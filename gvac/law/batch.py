@@ -1,0 +1,282 @@
+"""The GVAC law of ``controller.py`` / ``channel.py`` for N vehicles at once (numpy).
+
+Channel states are (4, N) arrays: row 0 altitude, 1 roll, 2 pitch, 3 yaw; each vehicle has
+its own ``ControllerParams`` and ``VehicleModel``. Every formula is the scalar one, in the
+same order of operations (``Channel.update``, ``FunctionGain``, ``FuzzyBasis.norm2``,
+``CommandFilter.step``), so vehicle i gives the scalar controller's numbers; the step
+clock and the command filter's transition matrices are the scalar objects themselves
+(every vehicle of a batch shares the state stamps). A change to the scalar law is ported
+here the same way; tests/test_batch.py compares the two on whole flights.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from .controller import Reference
+from .filter import CommandFilter
+from .params import GAIN_TYPES, ControllerParams, GainParams, VehicleModel
+from .stepclock import StepClock
+
+CHANNEL_FIELDS = ("altitude", "roll", "pitch", "yaw")
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(a: np.ndarray) -> np.ndarray:
+    """``frames.wrap_pi`` on arrays: to (−π, π]."""
+    r = np.fmod(a + math.pi, TWO_PI)
+    r = np.where(r <= 0.0, r + TWO_PI, r)
+    return r - math.pi
+
+
+def quat_to_euler(q):
+    """``frames.quat_to_euler`` on (4, N): roll, pitch, yaw [rad]."""
+    w, x, y, z = q
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = np.clip(2.0 * (w * y - z * x), -1.0, 1.0)
+    pitch = np.arcsin(s)
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+class BatchGain:
+    """``FunctionGain`` for a (4, N) grid of GainParams: G(ρ) = min(k0 + p1·B(|ρ|)^p2, gmax)."""
+
+    def __init__(self, grid: list[list[GainParams]]):
+        def f(name):
+            return np.array([[getattr(g, name) for g in row] for row in grid], dtype=float)
+        self.k0, self.p1, self.p2, self.gmax = f("k0"), f("p1"), f("p2"), f("gmax")
+        self.lam, self.Pi = f("lam"), f("Pi")
+        self.log_lam = np.vectorize(math.log)(self.lam)
+        self.type = np.array([[GAIN_TYPES.index(g.type) for g in row] for row in grid])
+        self.static = self.p1 == 0.0
+        self.static_value = np.minimum(self.k0, self.gmax)
+        self.all_static = bool(self.static.all())
+        self.types = sorted(set(self.type[~self.static].ravel().tolist()))
+        p2 = self.p2[~self.static]
+        self.p2_scalar = float(p2[0]) if p2.size and (p2 == p2[0]).all() else None
+
+    def _base(self, kind: int, a: np.ndarray) -> np.ndarray:
+        if kind == 0:
+            return a
+        if kind == 1:
+            return np.tanh(a)
+        if kind == 2:
+            e = a * self.log_lam
+            return np.where(e > 700.0, math.inf, np.expm1(np.minimum(e, 700.0)))
+        if kind == 3:
+            return np.log1p(a) / self.log_lam
+        if kind == 4:
+            return 1.0 / (1.0 + self.lam ** (-a)) - 0.5
+        return a / (self.Pi * (self.Pi + a))
+
+    def __call__(self, rho: np.ndarray) -> np.ndarray:
+        if self.all_static:
+            return self.static_value
+        a = np.abs(rho)
+        if len(self.types) == 1:
+            b = self._base(self.types[0], a)
+        else:
+            b = np.zeros_like(a)
+            for kind in self.types:
+                b = np.where(self.type == kind, self._base(kind, a), b)
+        bp = b ** self.p2_scalar if self.p2_scalar is not None else b ** self.p2
+        g = self.k0 + self.p1 * bp
+        g = np.where(g < self.gmax, g, self.gmax)
+        return np.where(self.static, self.static_value, g) if self.static.any() else g
+
+
+class BatchFuzzy:
+    """``FuzzyBasis.norm2`` on (4, N): rules padded with centres at +∞, which add exactly 0."""
+
+    def __init__(self, grid):
+        c_max = max(len(f.centers) for row in grid for f in row)
+        self.centers = [np.array([[f.centers[i] if i < len(f.centers) else math.inf for f in row]
+                                  for row in grid]) for i in range(c_max)]
+        self.inv_w2 = np.array([[1.0 / (f.width * f.width) for f in row] for row in grid])
+
+    def norm2(self, x1, x2):
+        e = [((x1 - c) ** 2 + (x2 - c) ** 2) * self.inv_w2 for c in self.centers]
+        m = e[0]
+        for ei in e[1:]:
+            m = np.minimum(m, ei)
+        s = [np.exp(m - ei) for ei in e]
+        tot = s[0]
+        sq = s[0] * s[0]
+        for si in s[1:]:
+            tot = tot + si
+            sq = sq + si * si
+        return sq / (tot * tot)
+
+
+def smooth_sign(a, delta):
+    d = np.sqrt(a * a + delta * delta)
+    return np.where(d > 0.0, a / np.where(d > 0.0, d, 1.0), 0.0)
+
+
+class BatchStatus(NamedTuple):
+    """``ChannelStatus`` fields as (4, N) arrays, plus δ (N,) and the time."""
+    time_s: float
+    delta: np.ndarray
+    z1: np.ndarray
+    v1: np.ndarray
+    v2: np.ndarray
+    zeta1: np.ndarray
+    zeta2: np.ndarray
+    alpha: np.ndarray
+    theta_hat: np.ndarray
+    eps_hat: np.ndarray
+    u: np.ndarray
+    u_sat: np.ndarray
+    saturated: np.ndarray
+
+
+class BatchCommand(NamedTuple):
+    """Collective thrust (N,) [N], body torques (3, N) [N·m], body-rate setpoints (3, N)."""
+    thrust_n: np.ndarray
+    torque_frd_nm: np.ndarray
+    rates_frd_radps: np.ndarray
+
+
+class BatchGvac:
+    """``QuadrotorController`` (torque output) for N vehicles."""
+
+    def __init__(self, params: Sequence[ControllerParams], models: Sequence[VehicleModel]):
+        params, models = list(params), list(models)
+        if len(params) != len(models):
+            raise ValueError("one VehicleModel per controller")
+        self.n = n = len(params)
+        p0 = params[0]
+        for p in params:
+            if (p.nominal_dt_s, p.dt_max_s) != (p0.nominal_dt_s, p0.dt_max_s):
+                raise ValueError("a batch shares one step clock: nominal_dt_s and dt_max_s must agree")
+        chans = [[getattr(p, f) for p in params] for f in CHANNEL_FIELDS]
+        self.g_v1 = BatchGain([[c.gain_v1 for c in row] for row in chans])
+        self.g_zeta1 = BatchGain([[c.gain_zeta1 for c in row] for row in chans])
+        self.g_v2 = BatchGain([[c.gain_v2 for c in row] for row in chans])
+        self.g_zeta2 = BatchGain([[c.gain_zeta2 for c in row] for row in chans])
+        self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans])
+
+        def f(name):
+            return np.array([[getattr(c, name) for c in row] for row in chans], dtype=float)
+        self.l1, self.l2, self.c, self.r = f("l1"), f("l2"), f("c"), f("r")
+        self.neg_l1, self.neg_l2 = -self.l1, -self.l2
+        self.theta_max, self.eps_max = f("theta_max"), f("eps_max")
+        self.omega, self.alpha_limit = f("omega_n"), f("alpha_limit")
+        self.sat_comp = np.array([[c.saturation_compensation for c in row] for row in chans])
+        self.wrap = np.array([[i == 3] * n for i in range(4)])
+        # one scalar CommandFilter per distinct (ω_n, η): the scalar's own ZOH matrices and cache
+        self._filters = {}
+        self._filter_of = [[self._filters.setdefault((c.omega_n, c.eta), CommandFilter(c.omega_n, c.eta))
+                            for c in row] for row in chans]
+        self._mats: dict = {}
+        self.delta0 = np.array([p.delta.delta0 for p in params])
+        betas = np.array([p.delta.beta for p in params])
+        self._beta_groups = [(float(bv), betas == bv) for bv in np.unique(betas)]
+        self.delta_min = np.array([p.delta.delta_min for p in params])
+        self.cos_min = np.array([math.cos(p.max_tilt_rad) for p in params])
+        self.mass = np.array([m.mass_kg for m in models])
+        jj = np.array([m.inertia_kgm2 for m in models]).T
+        self.inv_j = 1.0 / jj
+        tq = np.array([m.torque_max_nm for m in models]).T
+        self.k = np.zeros((4, n))
+        self.k[0] = -np.array([m.gravity_mps2 for m in models])
+        self.u_min = np.vstack([np.array([m.thrust_min_n for m in models]), -tq])
+        self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
+        self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
+        self.nominal_dt_s, self.dt_max_s = p0.nominal_dt_s, p0.dt_max_s
+        self.reset()
+
+    def reset(self) -> None:
+        z = np.zeros((4, self.n))
+        self.q1, self.q2 = z.copy(), z.copy()
+        self.zeta1, self.zeta2, self.theta_hat, self.eps_hat = z.copy(), z.copy(), z.copy(), z.copy()
+        self.clock = StepClock(self.nominal_dt_s, self.dt_max_s)
+
+    def _matrices(self, dt: float):
+        key = round(dt, 9)
+        m = self._mats.get(key)
+        if m is None:
+            per = {k: f._matrices(dt) for k, f in self._filters.items()}
+            m = tuple(np.array([[per[(f.omega, f.eta)][i] for f in row] for row in self._filter_of])
+                      for i in range(6))
+            if len(self._mats) > 64:
+                self._mats.clear()
+            self._mats[key] = m
+        return m
+
+    def update(self, stamp_s: float, p, v, q, w, ref: Reference, rates_out: bool = False):
+        """One control step from the measured state (arrays as ``BatchPlant.measure`` gives),
+        stamped ``stamp_s`` [s]; returns (BatchCommand, BatchStatus)."""
+        t, dt = self.clock.tick(stamp_s)
+        decay = np.empty(self.n)
+        for beta, idx in self._beta_groups:         # math.exp, as delta_schedule
+            decay[idx] = math.exp(-beta * t)
+        delta = np.maximum(self.delta0 * decay, self.delta_min)
+        roll, pitch, yaw = quat_to_euler(q)
+        sphi, cphi = np.sin(roll), np.cos(roll)
+        cth = np.cos(pitch)
+        tth = np.sin(pitch) / cth
+        pr, qr, rr = w
+        x1 = np.stack((-p[2], roll, pitch, yaw))
+        x2 = np.stack((-v[2], pr + (qr * sphi + rr * cphi) * tth, qr * cphi - rr * sphi,
+                       (qr * sphi + rr * cphi) / cth))
+        cc = np.maximum(cphi * cth, self.cos_min)
+        b = np.vstack((cc / self.mass, self.inv_j))
+        e, ed = ref.euler_rad, ref.euler_rate_radps
+        xd = np.array([ref.altitude_m, e[0], e[1], e[2]])[:, None]
+        xd_dot = np.array([ref.altitude_rate_mps, ed[0], ed[1], ed[2]])[:, None]
+        st = self._channels(x1, x2, xd, xd_dot, b, delta, dt, t)
+        rates = None
+        if rates_out:
+            a = np.minimum(np.maximum(st.alpha[1:], -self.alpha_limit[1:]), self.alpha_limit[1:])
+            sth = np.sin(pitch)
+            rates = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
+                              -sphi * a[1] + cphi * cth * a[2]))
+        return BatchCommand(st.u_sat[0], st.u_sat[1:], rates), st
+
+    def _channels(self, x1, x2, xd, xd_dot, b, delta, dt, t) -> BatchStatus:
+        """``Channel.update`` of the four channels at once."""
+        z1 = x1 - xd
+        z1[3] = wrap_pi(z1[3])
+        zeta1, zeta2 = self.zeta1, self.zeta2
+        v1 = z1 - zeta1
+        s_z1 = smooth_sign(zeta1, delta)
+        alpha = -self.g_v1(v1) * v1 - 0.5 * self.g_zeta1(zeta1) * v1 - self.l1 * s_z1 + xd_dot
+        x_c, x_c_dot = self.q1, self.omega * self.q2
+        z2 = x2 - x_c
+        v2 = z2 - zeta2
+        s_z2 = smooth_sign(zeta2, delta)
+        s2 = self.fuzzy.norm2(x1, x2)
+        d_th = np.sqrt(v2 * v2 * s2 + delta * delta)
+        d_eps = np.sqrt(v2 * v2 + delta * delta)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            th_term = np.where(d_th > 0.0, v2 * s2 / d_th, 0.0)
+            eps_term = np.where(d_eps > 0.0, v2 / d_eps, 0.0)
+            nu = (-self.g_v2(v2) * v2 - 0.5 * self.g_zeta2(zeta2) * v2 - z1 - self.l2 * s_z2
+                  - self.theta_hat * th_term - self.eps_hat * eps_term - self.k + x_c_dot)
+            u = nu / b
+        u_sat = np.where(u > self.u_max, self.u_max, np.where(u < self.u_min, self.u_min, u))
+        u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
+        saturated = u_sat != u
+        if dt > 0.0:
+            lim = self.alpha_limit
+            a = np.where(alpha > lim, lim, np.where(alpha < -lim, -lim, alpha))
+            f00, f01, g0, f10, f11, g1 = self._matrices(dt)
+            q1, q2 = self.q1, self.q2
+            self.q1 = f00 * q1 + f01 * q2 + g0 * a
+            self.q2 = f10 * q1 + f11 * q2 + g1 * a
+            with np.errstate(invalid="ignore"):
+                sat_term = np.where(saturated & self.sat_comp, b * (u_sat - u), 0.0)
+            sat_term = np.where(np.isfinite(sat_term), sat_term, 0.0)
+            self.zeta1 = zeta1 + dt * (self.neg_l1 * s_z1 + zeta2 + (x_c - alpha))
+            self.zeta2 = zeta2 + dt * (self.neg_l2 * s_z2 - zeta1 + sat_term)
+            th = self.theta_hat + dt * self.c * (v2 * th_term - self.theta_hat * delta)
+            ep = self.eps_hat + dt * self.r * (v2 * eps_term - self.eps_hat * delta)
+            free = ~saturated
+            self.theta_hat = np.where(free, np.minimum(np.maximum(th, 0.0), self.theta_max), self.theta_hat)
+            self.eps_hat = np.where(free, np.minimum(np.maximum(ep, 0.0), self.eps_max), self.eps_hat)
+        return BatchStatus(t, delta, z1, v1, v2, zeta1, zeta2, alpha, self.theta_hat, self.eps_hat,
+                           u, u_sat, saturated)

@@ -1,0 +1,217 @@
+"""The plant of ``plant.py`` for N vehicles at once: numpy arrays with the vehicle index last.
+
+Each vehicle has its own parameters, disturbances and seed; vehicle i follows exactly the
+trajectory the scalar ``Plant`` flies with the same parameters and seed (tests/test_batch.py
+checks it against the live scalar engine). The code mirrors ``plant.py``, ``dynamics.py``
+(``make_stepper``) and ``mixer.py`` line for line, in the same order of operations, so that
+the floating-point results agree; a change to the scalar plant is ported here the same way.
+
+State: ``x`` is (13, N): p_ned_m (3), v_ned_mps (3), q_ned_frd (4, scalar first),
+omega_frd_radps (3); ``motors`` and ``motor_cmd`` are (4, N) rotor thrusts [N] in PX4 order.
+Step order (as the scalar plant): disturbance wrench at t → RK4 with the exact motor lag →
+ground contact → t += dt.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from flight_common.environment import DisturbanceParams, NoiseParams
+from flight_common.vehicle import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, VehicleParams
+
+from .batch_env import BatchDisturbances, BatchSensors, plant_streams
+
+
+def _col(values) -> np.ndarray:
+    return np.array(values, dtype=float)
+
+
+class BatchVehicles:
+    """VehicleParams of N vehicles as arrays (each (N,) or (3, N))."""
+
+    def __init__(self, vehicles: Sequence[VehicleParams]):
+        v = list(vehicles)
+        self.n = len(v)
+        self.params = v
+        self.m = _col([p.mass_kg for p in v])
+        self.m_inv = 1.0 / self.m
+        self.g = _col([p.gravity_mps2 for p in v])
+        self.mg = self.m * self.g
+        self.jx, self.jy, self.jz = (_col([p.inertia_kgm2[i] for p in v]) for i in range(3))
+        self.jzy, self.jxz, self.jyx = self.jz - self.jy, self.jx - self.jz, self.jy - self.jx
+        self.a = _col([p.arm_projection_m for p in v])
+        self.kappa = _col([p.yaw_moment_coeff_m for p in v])
+        self.dl = _col([p.drag_linear_nspm for p in v]).T
+        self.dq = _col([p.drag_quadratic_ns2pm2 for p in v]).T
+        self.da = _col([p.drag_angular_nmspr for p in v]).T
+        self.ndl, self.ndq = -self.dl, self.dq
+        self.tau_m = _col([p.motor_time_constant_s for p in v])
+        self.t_min = _col([p.motor_thrust_min_n for p in v])
+        self.t_max = _col([p.motor_thrust_max_n for p in v])
+        self.four_a = 4.0 * self.a
+        self.four_kappa = 4.0 * self.kappa
+
+
+def mix(vp: BatchVehicles, thrust_n, tx, ty, tz) -> tuple[np.ndarray, np.ndarray]:
+    """``Mixer.mix`` for N vehicles: rotor thrusts (4, N) [N] and the saturated flags (N,)."""
+    lo, hi = vp.t_min, vp.t_max
+    rx, ry, yz = tx / vp.four_a, ty / vp.four_a, tz / vp.four_kappa
+    rp = np.stack([rx * sr + ry * sp for sr, sp in zip(ROLL_SIGN, PITCH_SIGN)])
+    span = rp.max(axis=0) - rp.min(axis=0)
+    rng = hi - lo
+    over = span > rng
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(over, rng / span, 1.0)
+    rp = np.where(over, rp * k, rp)
+    saturated = over.copy()
+    base = thrust_n / 4.0
+    base_lo, base_hi = lo - rp.min(axis=0), hi - rp.max(axis=0)
+    below, above = base < base_lo, base > base_hi
+    base = np.where(below, base_lo, np.where(above, base_hi, base))
+    saturated |= below | above
+    k_yaw = np.ones_like(base)
+    outs = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for b, s in zip(rp, YAW_SIGN):
+            y = yz * s
+            t = base + b
+            up = (y > 0.0) & (t + y > hi)
+            dn = ~up & (y < 0.0) & (t + y < lo)
+            k_yaw = np.where(up, np.minimum(k_yaw, (hi - t) / y), k_yaw)
+            k_yaw = np.where(dn, np.minimum(k_yaw, (lo - t) / y), k_yaw)
+            outs.append((t, y))
+    k_yaw = np.maximum(k_yaw, 0.0)
+    saturated |= k_yaw < 1.0
+    out = np.stack([np.minimum(np.maximum(t + k_yaw * y, lo), hi) for t, y in outs])
+    return out, saturated
+
+
+class BatchPlant:
+    """N quadrotors starting at rest on the ground at the NED origin (as ``Plant``)."""
+
+    def __init__(self, vehicles: Sequence[VehicleParams], *, dt: float = 1e-3,
+                 disturbances: Sequence[tuple[DisturbanceParams, ...]] | None = None,
+                 noise: Sequence[NoiseParams] | None = None, seeds: Sequence[int] | None = None,
+                 initial_yaw_rad: float = 0.0, disturbance_t0: float = 0.0):
+        """``disturbances``, ``noise`` and ``seeds`` give one entry per vehicle; every vehicle's
+        list of disturbances must have the same kinds in the same order (values may differ)."""
+        if not dt > 0.0:
+            raise ValueError(f"physics dt must be > 0 s, got {dt}")
+        self.vp = vp = BatchVehicles(vehicles)
+        n = vp.n
+        self.n = n
+        self.dt = dt
+        disturbances = list(disturbances) if disturbances is not None else [()] * n
+        noise = list(noise) if noise is not None else [NoiseParams()] * n
+        seeds = list(seeds) if seeds is not None else [0] * n
+        if not len(disturbances) == len(noise) == len(seeds) == n:
+            raise ValueError("disturbances, noise and seeds need one entry per vehicle")
+        dist_rngs, sens_rngs = plant_streams(seeds)
+        self.disturbances = BatchDisturbances(disturbances, dist_rngs, dt)
+        self.sensors = BatchSensors(noise, sens_rngs)
+        self.t = 0.0
+        self.steps = 0
+        self.disturbance_t0 = disturbance_t0
+        h = 0.5 * initial_yaw_rad
+        self.x = np.zeros((13, n))
+        self.x[6] = math.cos(h)
+        self.x[9] = math.sin(h)
+        self.motors = np.tile(vp.t_min, (4, 1))
+        self.motor_cmd = self.motors.copy()
+        self.mixer_saturated = np.zeros(n, dtype=bool)
+        self.landed = np.ones(n, dtype=bool)
+        # per-vehicle constants of the RK4 step, as make_stepper computes them (math.exp)
+        self._e_half = _col([math.exp(-0.5 * dt / tm) for tm in vp.tau_m])
+        self._e_full = self._e_half * self._e_half
+
+    # -- commands --------------------------------------------------------------------
+    def command_wrench(self, thrust_n, torque_frd_nm, mask=None) -> None:
+        """Collective thrust (N,) [N] and body torques (3, N) [N·m] through the mixer; with
+        ``mask`` (N,) bool, only those vehicles take the new command."""
+        out, sat = mix(self.vp, thrust_n, torque_frd_nm[0], torque_frd_nm[1], torque_frd_nm[2])
+        if mask is None:
+            self.motor_cmd, self.mixer_saturated = out, sat
+        else:
+            self.motor_cmd = np.where(mask, out, self.motor_cmd)
+            self.mixer_saturated = np.where(mask, sat, self.mixer_saturated)
+
+    # -- stepping --------------------------------------------------------------------
+    def _deriv(self, x, k, h, t1, t2, t3, t4, fe, te):
+        """make_stepper's ``deriv`` on (13, N) arrays: ẋ at the stage state x + h·k."""
+        vp = self.vp
+        if k is None:
+            vn, ve, vd, qw, qx, qy, qz, p, q, r = x[3:13]
+        else:
+            vn, ve, vd, qw, qx, qy, qz, p, q, r = x[3:13] + h * k[3:13]
+        thrust = t1 + t2 + t3 + t4
+        (r1, r2, r3, r4), (p1, p2, p3, p4), (y1, y2, y3, y4) = ROLL_SIGN, PITCH_SIGN, YAW_SIGN
+        tx = vp.a * (r1 * t1 + r2 * t2 + r3 * t3 + r4 * t4)
+        ty = vp.a * (p1 * t1 + p2 * t2 + p3 * t3 + p4 * t4)
+        tz = vp.kappa * (y1 * t1 + y2 * t2 + y3 * t3 + y4 * t4)
+        xx, yy, zz = qx * qx, qy * qy, qz * qz
+        xy, xz, yz = qx * qy, qx * qz, qy * qz
+        wx, wy, wz = qw * qx, qw * qy, qw * qz
+        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        ub = r00 * vn + r10 * ve + r20 * vd
+        vb = r01 * vn + r11 * ve + r21 * vd
+        wb = r02 * vn + r12 * ve + r22 * vd
+        ndl, dq, da = vp.ndl, vp.dq, vp.da
+        fx = ndl[0] * ub - dq[0] * np.abs(ub) * ub
+        fy = ndl[1] * vb - dq[1] * np.abs(vb) * vb
+        fz = ndl[2] * wb - dq[2] * np.abs(wb) * wb - thrust
+        d = np.empty_like(x)
+        d[0], d[1], d[2] = vn, ve, vd
+        d[3] = (r00 * fx + r01 * fy + r02 * fz + fe[0]) * vp.m_inv
+        d[4] = (r10 * fx + r11 * fy + r12 * fz + fe[1]) * vp.m_inv
+        d[5] = (r20 * fx + r21 * fy + r22 * fz + fe[2]) * vp.m_inv + vp.g
+        d[6] = 0.5 * (-qx * p - qy * q - qz * r)
+        d[7] = 0.5 * (qw * p + qy * r - qz * q)
+        d[8] = 0.5 * (qw * q - qx * r + qz * p)
+        d[9] = 0.5 * (qw * r + qx * q - qy * p)
+        d[10] = (tx + te[0] - da[0] * p - vp.jzy * q * r) / vp.jx
+        d[11] = (ty + te[1] - da[1] * q - vp.jxz * p * r) / vp.jy
+        d[12] = (tz + te[2] - da[2] * r - vp.jyx * p * q) / vp.jz
+        return d
+
+    def _rk4(self, x, motors, motor_cmd, h, fe, te):
+        e_half, e_full = self._e_half, self._e_full
+        hm = motor_cmd + (motors - motor_cmd) * e_half
+        fm = motor_cmd + (motors - motor_cmd) * e_full
+        hh = 0.5 * h
+        k1 = self._deriv(x, None, 0.0, motors[0], motors[1], motors[2], motors[3], fe, te)
+        k2 = self._deriv(x, k1, hh, hm[0], hm[1], hm[2], hm[3], fe, te)
+        k3 = self._deriv(x, k2, hh, hm[0], hm[1], hm[2], hm[3], fe, te)
+        k4 = self._deriv(x, k3, h, fm[0], fm[1], fm[2], fm[3], fe, te)
+        h6 = h / 6.0
+        xn = x + h6 * (k1 + 2.0 * (k2 + k3) + k4)
+        n = np.sqrt(xn[6] * xn[6] + xn[7] * xn[7] + xn[8] * xn[8] + xn[9] * xn[9])
+        xn[6:10] /= n
+        return xn, fm
+
+    def step(self) -> None:
+        fe, te = self.disturbances.wrench(self.t - self.disturbance_t0)
+        self.x, self.motors = self._rk4(self.x, self.motors, self.motor_cmd, self.dt, fe, te)
+        x = self.x
+        ground = x[2] >= 0.0
+        if ground.any():
+            x[2] = np.where(ground, 0.0, x[2])
+            x[3] = np.where(ground, 0.0, x[3])
+            x[4] = np.where(ground, 0.0, x[4])
+            x[5] = np.where(ground & (x[5] > 0.0), 0.0, x[5])
+            r22 = 1.0 - 2.0 * (x[7] * x[7] + x[8] * x[8])
+            m = self.motors
+            total = m[0] + m[1] + m[2] + m[3]
+            self.landed = ground & (total * r22 - fe[2] <= self.vp.mg)
+        else:
+            self.landed = ground
+        self.steps += 1
+        self.t = self.steps * self.dt
+
+    # -- outputs ---------------------------------------------------------------------
+    def measure(self):
+        """(p (3, N), v (3, N), q (4, N), omega (3, N)) as the sensors report them."""
+        return self.sensors.measure(self.x)
