@@ -23,6 +23,9 @@ from flight_common.vehicle import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, VehicleParams
 
 from .batch_env import BatchDisturbances, BatchSensors, plant_streams
 
+if (ROLL_SIGN, PITCH_SIGN, YAW_SIGN) != ((-1.0, 1.0, 1.0, -1.0), (1.0, -1.0, 1.0, -1.0), (1.0, 1.0, -1.0, -1.0)):
+    raise ImportError("sitl_plant.batch writes PX4 quad-x's rotor signs out in _wrench: port the new layout")
+
 
 def _col(values) -> np.ndarray:
     return np.array(values, dtype=float)
@@ -138,18 +141,22 @@ class BatchPlant:
             self.mixer_saturated = np.where(mask, sat, self.mixer_saturated)
 
     # -- stepping --------------------------------------------------------------------
-    def _deriv(self, x, k, h, t1, t2, t3, t4, fe, te):
+    def _wrench(self, t):
+        """``rotor_wrench`` of (4, N) rotor thrusts: the signs ±1 of ROLL/PITCH/YAW_SIGN as
+        additions and subtractions (exactly the products by ±1 of the scalar code)."""
+        vp = self.vp
+        t1, t2, t3, t4 = t
+        return (t1 + t2 + t3 + t4, vp.a * (-t1 + t2 + t3 - t4), vp.a * (t1 - t2 + t3 - t4),
+                vp.kappa * (t1 + t2 - t3 - t4))
+
+    def _deriv(self, x, k, h, wrench, fe, te):
         """make_stepper's ``deriv`` on (13, N) arrays: ẋ at the stage state x + h·k."""
         vp = self.vp
         if k is None:
             vn, ve, vd, qw, qx, qy, qz, p, q, r = x[3:13]
         else:
             vn, ve, vd, qw, qx, qy, qz, p, q, r = x[3:13] + h * k[3:13]
-        thrust = t1 + t2 + t3 + t4
-        (r1, r2, r3, r4), (p1, p2, p3, p4), (y1, y2, y3, y4) = ROLL_SIGN, PITCH_SIGN, YAW_SIGN
-        tx = vp.a * (r1 * t1 + r2 * t2 + r3 * t3 + r4 * t4)
-        ty = vp.a * (p1 * t1 + p2 * t2 + p3 * t3 + p4 * t4)
-        tz = vp.kappa * (y1 * t1 + y2 * t2 + y3 * t3 + y4 * t4)
+        thrust, tx, ty, tz = wrench
         xx, yy, zz = qx * qx, qy * qy, qz * qz
         xy, xz, yz = qx * qy, qx * qz, qy * qz
         wx, wy, wz = qw * qx, qw * qy, qw * qz
@@ -181,11 +188,12 @@ class BatchPlant:
         e_half, e_full = self._e_half, self._e_full
         hm = motor_cmd + (motors - motor_cmd) * e_half
         fm = motor_cmd + (motors - motor_cmd) * e_full
+        w_half = self._wrench(hm)
         hh = 0.5 * h
-        k1 = self._deriv(x, None, 0.0, motors[0], motors[1], motors[2], motors[3], fe, te)
-        k2 = self._deriv(x, k1, hh, hm[0], hm[1], hm[2], hm[3], fe, te)
-        k3 = self._deriv(x, k2, hh, hm[0], hm[1], hm[2], hm[3], fe, te)
-        k4 = self._deriv(x, k3, h, fm[0], fm[1], fm[2], fm[3], fe, te)
+        k1 = self._deriv(x, None, 0.0, self._wrench(motors), fe, te)
+        k2 = self._deriv(x, k1, hh, w_half, fe, te)
+        k3 = self._deriv(x, k2, hh, w_half, fe, te)
+        k4 = self._deriv(x, k3, h, self._wrench(fm), fe, te)
         h6 = h / 6.0
         xn = x + h6 * (k1 + 2.0 * (k2 + k3) + k4)
         n = np.sqrt(xn[6] * xn[6] + xn[7] * xn[7] + xn[8] * xn[8] + xn[9] * xn[9])

@@ -17,7 +17,7 @@ import numpy as np
 
 from flight_common.environment import DisturbanceParams, NoiseParams
 
-BLOCK_VALUES = 2_000_000      # floats drawn ahead per stream kind (memory ~16 MB each)
+BLOCK_VALUES = 8_000_000      # floats drawn ahead per stream kind (at most 64 MB each)
 
 
 def plant_streams(seeds: Sequence[int]) -> tuple[list, list]:
@@ -38,22 +38,32 @@ class _Blocks:
     def __init__(self, rngs: list, idx: np.ndarray, width: int, n: int):
         self.rngs, self.idx, self.width, self.n = rngs, idx, width, n
         self.block = max(1, min(1000, BLOCK_VALUES // max(1, width * len(idx))))
-        self.buf = np.zeros((self.block, width, n))
+        self.buf = np.zeros((n, self.block, width))     # each vehicle's block is contiguous
         self.pos = self.block
 
     def next(self) -> np.ndarray:
         if self.pos == self.block:
-            b, w = self.block, self.width
+            buf, rngs = self.buf, self.rngs
             for i in self.idx:
-                self.buf[:, :, i] = self.rngs[i].standard_normal((b, w))
+                rngs[i].standard_normal(out=buf[i])
             self.pos = 0
-        out = self.buf[self.pos]
+        out = self.buf[:, self.pos, :].T
         self.pos += 1
         return out
 
 
 def _arr(values) -> np.ndarray:
     return np.array(values, dtype=float)
+
+
+def _add(f, tau, active, df, dtau) -> None:
+    """f += df, tau += dtau where active (adding nothing is the scalar's skip: x + 0.0 = x)."""
+    if active.all():
+        f += df
+        tau += dtau
+    elif active.any():
+        f += np.where(active, df, 0.0)
+        tau += np.where(active, dtau, 0.0)
 
 
 class BatchDisturbances:
@@ -100,16 +110,15 @@ class BatchDisturbances:
                 s += self._c[j] * draws[6 * k:6 * k + 6]
                 k += 1
                 scale = self._scale[j] * s
-                f += np.where(active, scale[0:3], 0.0)
-                tau += np.where(active, scale[3:6], 0.0)
+                _add(f, tau, active, scale[0:3], scale[3:6])
+                continue
+            if not active.any():
                 continue
             if kind == "sinusoid":
                 w = np.sin(2.0 * math.pi * self.freq[j] * (t - self.start[j]) + self.phase[j])
-                f += np.where(active, w * self.force[j], 0.0)
-                tau += np.where(active, w * self.torque[j], 0.0)
+                _add(f, tau, active, w * self.force[j], w * self.torque[j])
             else:
-                f += np.where(active, self.force[j], 0.0)
-                tau += np.where(active, self.torque[j], 0.0)
+                _add(f, tau, active, self.force[j], self.torque[j])
         return f, tau
 
     def gust_windows(self) -> list[tuple[np.ndarray, np.ndarray]]:

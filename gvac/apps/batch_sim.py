@@ -82,7 +82,7 @@ def latency_steps(latency_s: float, dt: float) -> int:
     return d
 
 
-def make_controller_batch(flights: Sequence[Flight]):
+def make_controller_batch(flights: Sequence[Flight], exact: bool = False):
     params = [f.controller for f in flights]
     models = [vehicle_model(f.vehicle) for f in flights]
     kinds = {type(p) for p in params}
@@ -90,14 +90,16 @@ def make_controller_batch(flights: Sequence[Flight]):
         raise ValueError("the flights of a batch fly one kind of controller")
     kind = kinds.pop()
     if kind is ControllerParams:
-        return BatchGvac(params, models)
+        return BatchGvac(params, models, exact=exact)
     if kind is PidParams:
         return BatchPid(params, models)
     raise ValueError(f"no batch version of the {kind.__name__} controller")
 
 
-def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = ()) -> BatchResult:
-    """Fly every flight to the end (torque output); figures per flight as ``bench`` names them."""
+def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
+                   exact: bool = False) -> BatchResult:
+    """Fly every flight to the end (torque output); figures per flight as ``bench`` names them.
+    ``exact``: see ``BatchGvac``."""
     flights = list(flights)
     scen = _shared(flights)
     n = len(flights)
@@ -107,7 +109,7 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = ()) -> 
     plant = BatchPlant([f.plant_vehicle() for f in flights], dt=dt,
                        disturbances=[f.scenario.disturbances for f in flights],
                        noise=[f.scenario.noise for f in flights], seeds=[f.scenario.seed for f in flights])
-    ctrl = make_controller_batch(flights)
+    ctrl = make_controller_batch(flights, exact)
     delay = np.array([latency_steps(f.scenario.latency_s, dt) for f in flights])
     same_delay = bool((delay == delay[0]).all())
     depth = int(delay.max()) // ratio + 2

@@ -44,7 +44,9 @@ def quat_to_euler(q):
 class BatchGain:
     """``FunctionGain`` for a (4, N) grid of GainParams: G(ρ) = min(k0 + p1·B(|ρ|)^p2, gmax)."""
 
-    def __init__(self, grid: list[list[GainParams]]):
+    def __init__(self, grid: list[list[GainParams]], exact: bool = False):
+        self.exact = exact
+
         def f(name):
             return np.array([[getattr(g, name) for g in row] for row in grid], dtype=float)
         self.k0, self.p1, self.p2, self.gmax = f("k0"), f("p1"), f("p2"), f("gmax")
@@ -82,7 +84,10 @@ class BatchGain:
             b = np.zeros_like(a)
             for kind in self.types:
                 b = np.where(self.type == kind, self._base(kind, a), b)
-        bp = b ** self.p2_scalar if self.p2_scalar is not None else b ** self.p2
+        if self.exact:
+            bp = np.float_power(b, self.p2)        # libm's pow, as Python's b ** p2
+        else:
+            bp = b ** self.p2_scalar if self.p2_scalar is not None else b ** self.p2
         g = self.k0 + self.p1 * bp
         g = np.where(g < self.gmax, g, self.gmax)
         return np.where(self.static, self.static_value, g) if self.static.any() else g
@@ -91,14 +96,19 @@ class BatchGain:
 class BatchFuzzy:
     """``FuzzyBasis.norm2`` on (4, N): rules padded with centres at +∞, which add exactly 0."""
 
-    def __init__(self, grid):
+    def __init__(self, grid, exact: bool = False):
+        self.exact = exact
         c_max = max(len(f.centers) for row in grid for f in row)
         self.centers = [np.array([[f.centers[i] if i < len(f.centers) else math.inf for f in row]
                                   for row in grid]) for i in range(c_max)]
         self.inv_w2 = np.array([[1.0 / (f.width * f.width) for f in row] for row in grid])
 
     def norm2(self, x1, x2):
-        e = [((x1 - c) ** 2 + (x2 - c) ** 2) * self.inv_w2 for c in self.centers]
+        if self.exact:       # Python's d ** 2 is libm's pow(d, 2.0), not always d·d
+            e = [(np.float_power(x1 - c, 2.0) + np.float_power(x2 - c, 2.0)) * self.inv_w2
+                 for c in self.centers]
+        else:
+            e = [((x1 - c) ** 2 + (x2 - c) ** 2) * self.inv_w2 for c in self.centers]
         m = e[0]
         for ei in e[1:]:
             m = np.minimum(m, ei)
@@ -141,9 +151,15 @@ class BatchCommand(NamedTuple):
 
 
 class BatchGvac:
-    """``QuadrotorController`` (torque output) for N vehicles."""
+    """``QuadrotorController`` (torque output) for N vehicles.
 
-    def __init__(self, params: Sequence[ControllerParams], models: Sequence[VehicleModel]):
+    ``exact``: every power as libm's ``pow`` (as the scalar code's ``**``), not d·d; about
+    10 % slower. With numpy's transcendental functions on libm too (NPY_DISABLE_CPU_FEATURES,
+    tests/test_batch.py), vehicle i is then the scalar flight to the last bit; without, they
+    agree to ~1e-12 except where a chattering loop amplifies single ulps."""
+
+    def __init__(self, params: Sequence[ControllerParams], models: Sequence[VehicleModel],
+                 exact: bool = False):
         params, models = list(params), list(models)
         if len(params) != len(models):
             raise ValueError("one VehicleModel per controller")
@@ -153,11 +169,11 @@ class BatchGvac:
             if (p.nominal_dt_s, p.dt_max_s) != (p0.nominal_dt_s, p0.dt_max_s):
                 raise ValueError("a batch shares one step clock: nominal_dt_s and dt_max_s must agree")
         chans = [[getattr(p, f) for p in params] for f in CHANNEL_FIELDS]
-        self.g_v1 = BatchGain([[c.gain_v1 for c in row] for row in chans])
-        self.g_zeta1 = BatchGain([[c.gain_zeta1 for c in row] for row in chans])
-        self.g_v2 = BatchGain([[c.gain_v2 for c in row] for row in chans])
-        self.g_zeta2 = BatchGain([[c.gain_zeta2 for c in row] for row in chans])
-        self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans])
+        self.g_v1 = BatchGain([[c.gain_v1 for c in row] for row in chans], exact)
+        self.g_zeta1 = BatchGain([[c.gain_zeta1 for c in row] for row in chans], exact)
+        self.g_v2 = BatchGain([[c.gain_v2 for c in row] for row in chans], exact)
+        self.g_zeta2 = BatchGain([[c.gain_zeta2 for c in row] for row in chans], exact)
+        self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans], exact)
 
         def f(name):
             return np.array([[getattr(c, name) for c in row] for row in chans], dtype=float)

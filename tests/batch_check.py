@@ -1,0 +1,86 @@
+"""Batch = scalar, the check itself: flights of a dispersed batch of 64 against the live
+scalar engine (``sim.simulate``). Imported by test_batch.py; also run as a script there,
+in a process whose numpy takes libm's transcendental functions:
+
+    NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL AVX512_SPR" python tests/batch_check.py SCENARIO CTRL…
+"""
+import dataclasses
+import sys
+
+import numpy as np
+import pytest
+
+from gvac.apps import config
+from gvac.apps.batch_sim import Flight, simulate_batch
+from gvac.apps.bench import _metrics_from
+from gvac.apps.metrics import LOG_COLUMNS
+from gvac.apps.sim import simulate
+
+N = 64
+TOL = 1e-9
+STATE_COLS = [LOG_COLUMNS.index(f"state_{c}") for c in ("z", "roll", "pitch", "yaw")]
+# every GVAC gain type (tuned is gvac-I) and the static baseline in one batch. Not `paper`:
+# with δ → 0 and no limits its loop chatters and amplifies any ulp, and numpy's vectorized
+# exp, arctan2, … differ from libm's by one now and then; test_batch.py checks it with a
+# numpy that calls libm.
+GVAC_PRESETS = ("tuned", "static", "gvac-II", "gvac-III", "gvac-IV", "gvac-V", "gvac-VI")
+
+
+def dispersed(vehicle, scen, rng):
+    """Another vehicle, other gusts, noise, seed and latency: the rest of the batch."""
+    tv = dataclasses.replace(vehicle, mass_kg=vehicle.mass_kg * rng.uniform(0.8, 1.2),
+                             inertia_kgm2=tuple(j * rng.uniform(0.8, 1.2) for j in vehicle.inertia_kgm2),
+                             motor_time_constant_s=rng.uniform(0.01, 0.04),
+                             motor_thrust_max_n=rng.uniform(7.0, 9.0))
+    dist = tuple(dataclasses.replace(d, force_ned_n=tuple(f * rng.uniform(0.5, 1.5) for f in d.force_ned_n),
+                                     start_s=d.start_s + rng.uniform(-1.0, 1.0)) for d in scen.disturbances)
+    noise = dataclasses.replace(scen.noise, rate_radps=rng.uniform(0.0, 0.004))
+    s = dataclasses.replace(scen, disturbances=dist, noise=noise, seed=int(rng.integers(1 << 40)),
+                            latency_s=float(rng.integers(0, 3)) * 0.004)
+    return tv, s
+
+
+def check_batch_equals_scalar(vehicle, scen, ctrl_names, record_latency=0.0, exact=False):
+    """Flights i·(N // k) are the nominal ones, one per controller; the rest dispersed.
+    ``exact``: the batch in exact mode, and its log must be the scalar one to the last bit."""
+    rng = np.random.default_rng(11)
+    ctrls = [config.load("controller", c) for c in ctrl_names]
+    nominal = dataclasses.replace(scen, latency_s=record_latency)
+    stride = N // len(ctrls)
+    flights, record = [], []
+    for i in range(N):
+        c = ctrls[(i // stride) % len(ctrls)]
+        if i % stride == 0:
+            flights.append(Flight(vehicle, c, nominal))
+            record.append(i)
+        else:
+            tv, s = dispersed(vehicle, scen, rng)
+            flights.append(Flight(vehicle, c, s, true_vehicle=tv))
+    res = simulate_batch(flights, record=record, exact=exact)
+    for i, name in zip(record, ctrl_names):
+        ref = simulate(vehicle, flights[i].controller, nominal)
+        log = res.logs[i]
+        assert log.shape == ref.log.shape
+        np.testing.assert_allclose(log[:, STATE_COLS], ref.log[:, STATE_COLS], rtol=0, atol=TOL,
+                                   err_msg=f"{name}: trajectory")
+        np.testing.assert_allclose(log, ref.log, rtol=1e-9, atol=1e-9, err_msg=f"{name}: log")
+        if exact:
+            assert np.array_equal(log, ref.log), f"{name}: not bitwise equal"
+        # the per-flight figures equal bench's on the scalar log
+        for row in _metrics_from(ref, name, "", nominal):
+            ch = row["channel"]
+            for key in ("rmse", "rmse_full", "max_abs_after_settle", "peak_disturbed", "saturated_fraction"):
+                want = row[key]
+                got = res.metrics[f"{key}_{ch}"][i]
+                if want is None:
+                    assert np.isnan(got)
+                else:
+                    assert got == pytest.approx(want, rel=1e-9, abs=1e-12), (name, key, ch)
+    return res, record
+
+
+
+if __name__ == "__main__":
+    v = config.load("vehicle", "default")
+    check_batch_equals_scalar(v, config.load("scenario", sys.argv[1]), tuple(sys.argv[2:]), exact=True)
+    print("batch = scalar, bitwise:", sys.argv[1], *sys.argv[2:])

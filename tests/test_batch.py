@@ -1,0 +1,88 @@
+"""The batch engine against the scalar one: the same flight inside a batch of 64 (the others
+dispersed) follows the scalar trajectory, the live ``sim.simulate``, within 1e-9 m / 1e-9 rad;
+every log column (commands, the law's internal states) agrees as closely."""
+import dataclasses
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from batch_check import GVAC_PRESETS, check_batch_equals_scalar
+from flight_common.environment import DisturbanceParams
+from gvac.apps import config
+from gvac.apps.batch_sim import Flight, latency_steps, metric_names, simulate_batch
+from sitl_plant.batch import BatchVehicles, mix
+from sitl_plant.batch_env import plant_streams
+from sitl_plant.mixer import Mixer
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+# numpy's own SIMD exp, arctan2, tanh, … differ from libm's (which the scalar engine's math
+# module calls) by an ulp now and then; without these CPU features numpy calls libm
+LIBM_NUMPY = {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"}
+
+
+@pytest.mark.slow
+def test_gust_every_gain_type_in_a_dispersed_batch_equals_the_scalar_engine(vehicle):
+    res, record = check_batch_equals_scalar(vehicle, config.load("scenario", "gust"), GVAC_PRESETS)
+    assert sorted(res.metrics) == sorted(metric_names())
+    assert not res.metrics["diverged"][record].any()      # every nominal flight flies the gusts
+
+
+@pytest.mark.slow
+def test_paper_scenario_and_the_article_law_equal_the_scalar_engine_with_libm_numpy():
+    """The article's law (δ → 0, no limits) chatters, and its loop amplifies any ulp: with
+    numpy on libm's functions and the batch in exact mode, the logs are the scalar ones to
+    the last bit, on the `paper` scenario (tuned and paper) and on `gust` (paper)."""
+    for args in (["paper", "tuned", "paper"], ["gust", "paper"]):
+        r = subprocess.run([sys.executable, os.path.join(HERE, "batch_check.py"), *args],
+                           env={**os.environ, **LIBM_NUMPY}, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0 and "batch = scalar, bitwise" in r.stdout, r.stdout + r.stderr[-3000:]
+
+
+@pytest.mark.slow
+def test_pid_and_latency_in_a_dispersed_batch_equal_the_scalar_engine(vehicle):
+    scen = dataclasses.replace(config.load("scenario", "gust"), duration_s=10.0)
+    check_batch_equals_scalar(vehicle, scen, ("pid",), record_latency=0.008)
+    check_batch_equals_scalar(vehicle, scen, ("tuned",), record_latency=0.008)
+
+
+def test_blocks_of_normals_are_the_successive_draws():
+    """What the per-vehicle block draws rest on: one (B, k) draw = B draws of k."""
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    blocks = a.standard_normal((50, 6))
+    assert np.array_equal(blocks, np.stack([b.standard_normal(6) for _ in range(50)]))
+    # and the streams are the scalar plant's: the same generators from the same seed
+    from sitl_plant.plant import Plant
+    d, s = plant_streams([5])
+    p = Plant(config.load("vehicle", "default"), seed=5)
+    assert np.array_equal(d[0].standard_normal(4), p.disturbances.rng.standard_normal(4))
+    assert np.array_equal(s[0].standard_normal(4), p.sensors.rng.standard_normal(4))
+
+
+def test_batch_mixer_equals_the_scalar_mixer_in_every_saturation_case(vehicle):
+    rng = np.random.default_rng(2)
+    n = 400
+    thrust = rng.uniform(-5.0, 40.0, n)
+    tq = rng.uniform(-1.5, 1.5, (3, n)) * np.array([[1.0], [1.0], [0.1]])
+    out, sat = mix(BatchVehicles([vehicle] * n), thrust, tq[0], tq[1], tq[2])
+    m = Mixer(vehicle)
+    for i in range(n):
+        r = m.mix(float(thrust[i]), tuple(float(x) for x in tq[:, i]))
+        assert tuple(out[:, i]) == r.rotor_thrust_n and bool(sat[i]) == r.saturated
+    assert 0.1 < sat.mean() < 0.9          # both branches were taken
+
+
+def test_latency_steps_follow_the_scalar_queue():
+    assert [latency_steps(x, 0.001) for x in (0.0, 0.0004, 0.0006, 0.004, 0.01)] == [0, 0, 1, 4, 10]
+
+
+def test_a_batch_refuses_flights_it_cannot_share(vehicle, tuned):
+    scen = config.load("scenario", "gust")
+    with pytest.raises(ValueError, match="same kinds of disturbance"):
+        other = dataclasses.replace(scen, disturbances=(DisturbanceParams(kind="constant"),))
+        simulate_batch([Flight(vehicle, tuned, scen), Flight(vehicle, tuned, other)])
+    with pytest.raises(ValueError, match="share duration"):
+        simulate_batch([Flight(vehicle, tuned, scen),
+                        Flight(vehicle, tuned, dataclasses.replace(scen, duration_s=5.0))])
