@@ -182,6 +182,22 @@ def cmd_bench(args) -> int:
     return 0 if data["results"] else 1
 
 
+def cmd_campaign(args) -> int:
+    try:
+        from .campaign import run_campaign
+    except ImportError as e:
+        raise ConfigError(f"command line: gvac campaign needs the campaign extra "
+                          f"(pip install 'gvac[campaign]'): {e}") from None
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"command line: --workers: must be ≥ 1, got {args.workers}")
+    stats = run_campaign(args.file, args.out, scheduler=args.scheduler, workers=args.workers,
+                         progress=not args.no_progress)
+    print(f"{stats['rows']} runs in {stats['chunks']} chunks ({stats['ran']} flown now, "
+          f"{stats['skipped']} kept from before) in {stats['wall_s']:.1f} s; "
+          f"wrote {args.out}/runs.parquet and {args.out}/report.md")
+    return 0
+
+
 def cmd_fly(args) -> int:
     from .fly import fly
     return fly(args)
@@ -246,6 +262,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_dir(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("campaign", help="a Monte Carlo campaign on Dask: runs.parquet and report.md")
+    p.add_argument("file", metavar="FILE.yaml", help="the campaign file (config/campaign/quick.yaml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="results; an unfinished DIR is resumed")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running Dask scheduler (tcp://HOST:8786); default: a local cluster")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the local cluster (default: one per core)")
+    _add_config_dir(p)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_campaign)
 
     p = sub.add_parser("fly", help="the main job: SITL and offboard controller as two processes over UDP")
     _add_common(p)

@@ -1,0 +1,219 @@
+"""DIR/report.md and its plots from a campaign's rows (DIR/runs.parquet).
+
+- RMSE (after settling) per controller and channel: quartiles and a box plot;
+- failure rate (``diverged``) per controller with its 95 % Wilson score interval;
+- sensitivity: Spearman's rank correlation of each channel's RMSE with each dispersed
+  parameter, per controller, and scatter plots;
+- the article's claim that function gains reject disturbances better than static gains:
+  per draw, the ratio of gust peaks (max |e| in the step gusts' windows) of the ``tuned``
+  controller to the ``static`` one, on the same draw; the median ratio per channel with a
+  95 % percentile-bootstrap interval (2000 resamples of the draws, seeded by the campaign).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..law.controller import CHANNELS
+from .campaign_spec import DISPERSIONS, Campaign
+
+Z95 = 1.959963984540054
+UNIT = {"z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k/n."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def bootstrap_median_ci(x: np.ndarray, rng: np.random.Generator, n_boot: int = 2000,
+                        level: float = 0.95) -> tuple[float, float, float]:
+    """(median, lower, upper): percentile bootstrap of the median."""
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return (math.nan, math.nan, math.nan)
+    idx = rng.integers(0, x.size, (n_boot, x.size))
+    meds = np.median(x[idx], axis=1)
+    a = (1.0 - level) / 2.0
+    return (float(np.median(x)), float(np.quantile(meds, a)), float(np.quantile(meds, 1.0 - a)))
+
+
+def rankdata(x: np.ndarray) -> np.ndarray:
+    """Ranks 0..n−1, ties given their average rank."""
+    order = np.argsort(x, kind="stable")
+    ranks = np.empty(len(x))
+    ranks[order] = np.arange(len(x))
+    _, inv = np.unique(x, return_inverse=True)
+    return (np.bincount(inv, ranks) / np.bincount(inv))[inv]
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float:
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3:
+        return math.nan
+    rx, ry = rankdata(x[ok]), rankdata(y[ok])
+    if rx.std() == 0.0 or ry.std() == 0.0:
+        return math.nan
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def dispersed_columns(cols: dict) -> list[str]:
+    """The draw parameters that vary in the rows (dispersions and random sweeps)."""
+    names = []
+    for k in DISPERSIONS:
+        names += [f"{k}_{a}" for a in "xyz"] if k == "inertia_scale" else [k]
+    names += [c for c in cols if c.startswith("param:")]
+    out = []
+    for c in names:
+        if c in cols:
+            v = np.array([np.nan if x is None else x for x in cols[c]], dtype=float)
+            if np.nanmax(v) > np.nanmin(v):
+                out.append(c)
+    return out
+
+
+def claim_ratios(cols: dict, tuned: str, static: str) -> dict:
+    """channel → per-draw ratios of gust peaks, tuned / static, on draws where both flew."""
+    ctrl = np.array(cols["controller"])
+    draw = np.array(cols["draw"])
+    out = {}
+    for ch in CHANNELS:
+        peak = np.array([np.nan if x is None else x for x in cols[f"peak_disturbed_{ch}"]], dtype=float)
+        div = np.array(cols["diverged"], dtype=bool)
+        a = {d: p for d, p, c, dv in zip(draw, peak, ctrl, div) if c == tuned and not dv}
+        b = {d: p for d, p, c, dv in zip(draw, peak, ctrl, div) if c == static and not dv}
+        both = sorted(d for d in a if d in b and np.isfinite(a[d]) and np.isfinite(b[d]) and b[d] > 0)
+        out[ch] = np.array([a[d] / b[d] for d in both])
+    return out
+
+
+def _f(x, fmt=".3g") -> str:
+    return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def write_report(table, camp: Campaign, out: Path) -> dict:
+    """report.md and rmse.png, failure.png, sensitivity.png, claim.png in ``out``; returns the
+    figures (also what tests check)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = table.to_pydict()
+    ctrl = np.array(cols["controller"])
+    labels = list(camp.controllers)
+    div = np.array(cols["diverged"], dtype=bool)
+    figures: dict = {"failure": {}, "rmse": {}, "sensitivity": {}, "claim": {}}
+    lines = [f"# Campaign `{Path(camp.source).name}`", "",
+             f"{camp.draws} draws × {len(labels)} controllers = {len(ctrl)} runs of the "
+             f"`{camp.scenario_name}` scenario ({camp.scenario.duration_s:g} s, physics "
+             f"{camp.scenario.physics_rate_hz:g} Hz, control {camp.scenario.control_rate_hz:g} Hz), "
+             f"campaign seed {camp.seed}. Every controller flew the same draws. RMSE and max |e| "
+             f"are after t ≥ {camp.scenario.settle_after_s:g} s; `diverged`: any |error| above 1 m or "
+             "1 rad, or a non-finite state.", ""]
+    # failure rate
+    lines += ["## Failure rate", "", "| controller | diverged | runs | rate | 95 % Wilson interval |",
+              "|---|---|---|---|---|"]
+    fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(labels)), 3))
+    for i, c in enumerate(labels):
+        m = ctrl == c
+        k, n = int(div[m].sum()), int(m.sum())
+        lo, hi = wilson_interval(k, n)
+        figures["failure"][c] = (k, n, lo, hi)
+        lines.append(f"| {c} | {k} | {n} | {_f(k / n if n else math.nan)} | [{_f(lo)}, {_f(hi)}] |")
+        ax.errorbar([i], [k / n if n else 0], yerr=[[k / n - lo], [hi - k / n]], fmt="o", capsize=4)
+    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
+    ax.set_ylabel("failure rate (95 % Wilson)")
+    fig.tight_layout()
+    fig.savefig(out / "failure.png", dpi=110)
+    plt.close(fig)
+    lines += ["", "![failure rate](failure.png)", ""]
+    # RMSE distributions
+    lines += ["## RMSE after settling (runs that did not diverge)", "",
+              "| controller | channel | median | quartiles | p95 |", "|---|---|---|---|---|"]
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6))
+    for ax, ch in zip(axes, CHANNELS):
+        v = np.array([np.nan if x is None else x for x in cols[f"rmse_{ch}"]], dtype=float)
+        data = []
+        for c in labels:
+            x = v[(ctrl == c) & ~div & np.isfinite(v)]
+            data.append(x)
+            q = np.quantile(x, [0.25, 0.5, 0.75, 0.95]) if x.size else [math.nan] * 4
+            figures["rmse"][(c, ch)] = tuple(float(a) for a in q)
+            lines.append(f"| {c} | {ch} [{UNIT[ch]}] | {_f(q[1])} | {_f(q[0])} – {_f(q[2])} | {_f(q[3])} |")
+        ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right")
+        ax.set_yscale("log")
+        ax.set_title(f"RMSE {ch} [{UNIT[ch]}]")
+    fig.tight_layout()
+    fig.savefig(out / "rmse.png", dpi=110)
+    plt.close(fig)
+    lines += ["", "![RMSE distributions](rmse.png)", ""]
+    # sensitivity
+    params = dispersed_columns(cols)
+    lines += ["## Sensitivity of RMSE to the dispersed parameters", "",
+              "Spearman's rank correlation of each channel's RMSE with each parameter (runs that did "
+              "not diverge); |ρ| near 1: the parameter orders the RMSE.", ""]
+    if params:
+        lines += ["| parameter | controller | " + " | ".join(f"ρ {ch}" for ch in CHANNELS) + " |",
+                  "|---|---|" + "---|" * len(CHANNELS)]
+        fig, axes = plt.subplots(len(params), 4, figsize=(14, 2.4 * len(params)), squeeze=False)
+        for r, p in enumerate(params):
+            pv = np.array([np.nan if x is None else x for x in cols[p]], dtype=float)
+            for c in labels:
+                m = (ctrl == c) & ~div
+                rho = []
+                for j, ch in enumerate(CHANNELS):
+                    v = np.array([np.nan if x is None else x for x in cols[f"rmse_{ch}"]], dtype=float)
+                    rho.append(spearman(pv[m], v[m]))
+                    axes[r][j].scatter(pv[m], v[m], s=4, label=c)
+                    axes[r][j].set_yscale("log")
+                    axes[r][j].set_xlabel(p)
+                    axes[r][j].set_ylabel(f"RMSE {ch}")
+                figures["sensitivity"][(p, c)] = rho
+                if not all(math.isnan(x) for x in rho):
+                    lines.append(f"| {p} | {c} | " + " | ".join(_f(x, "+.2f") for x in rho) + " |")
+        axes[0][0].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "sensitivity.png", dpi=90)
+        plt.close(fig)
+        lines += ["", "![sensitivity](sensitivity.png)", ""]
+    else:
+        lines += ["No parameter was dispersed.", ""]
+    # the claim
+    lines += ["## Claim: function gains reject disturbances better than static gains", ""]
+    if camp.claim is None:
+        lines += ["The campaign has no `tuned`/`static` pair (`claim:`).", ""]
+    else:
+        tuned, static = camp.claim
+        ratios = claim_ratios(cols, tuned, static)
+        rng = np.random.default_rng(camp.seed)
+        lines += [f"Per draw, gust peak of `{tuned}` / gust peak of `{static}` on the same draw "
+                  f"(draws where both flew); median with a 95 % bootstrap interval. Below 1: `{tuned}` "
+                  "rejects the gusts better.", "",
+                  "| channel | draws | median ratio | 95 % interval | verdict |", "|---|---|---|---|---|"]
+        fig, axes = plt.subplots(1, 4, figsize=(14, 3))
+        for ax, ch in zip(axes, CHANNELS):
+            x = ratios[ch]
+            med, lo, hi = bootstrap_median_ci(x, rng)
+            verdict = ("no gust in the rows" if x.size == 0 else
+                       f"{tuned} better" if hi < 1.0 else f"{static} better" if lo > 1.0 else "no difference shown")
+            figures["claim"][ch] = (int(x.size), med, lo, hi, verdict)
+            lines.append(f"| {ch} | {x.size} | {_f(med, '.4f')} | [{_f(lo, '.4f')}, {_f(hi, '.4f')}] | {verdict} |")
+            if x.size:
+                ax.hist(x, bins=40)
+                ax.axvline(1.0, color="k", lw=0.8)
+            ax.set_title(f"gust peak ratio {ch}")
+        fig.tight_layout()
+        fig.savefig(out / "claim.png", dpi=110)
+        plt.close(fig)
+        lines += ["", "![claim](claim.png)", ""]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return figures

@@ -1,0 +1,348 @@
+"""A campaign file: what to fly (controllers, scenario, draws) and what to disperse.
+
+Every controller flies the same draws (a paired comparison). Draw i's values come only from
+the campaign seed and i: each dispersion has its own stream
+``SeedSequence(seed, spawn_key=(i, 2, k))`` (k: the dispersion's place in ``DISPERSIONS``),
+random controller sweeps ``(i, 3, j)`` (j: the sweep's place in the file), and the plant's own seed (disturbances and sensor
+noise) is drawn from ``(i, 1)``; so no result depends on how the draws are cut into chunks,
+on the number of workers, or on which other dispersions the file names.
+
+Keys (a bad or unknown one is refused with the file and the key named):
+
+    seed: 1                       # campaign seed (integer ≥ 0)
+    draws: 12                     # number of draws; runs = draws × controllers
+    chunk_size: 4                 # draws per Dask task (default 250)
+    scenario: gust                # preset name or path (and vehicle: default)
+    duration_s: 10                # optional: override the scenario's duration
+    controllers: [tuned, static, pid]     # preset names or paths
+    sweeps:                       # optional, over controller parameters (dotted YAML keys)
+      - {controller: tuned, param: defaults.l1, grid: [0.3, 0.5]}      # new controllers
+      - {controller: tuned, param: roll.gain_v1.p1, dist: uniform, low: 100, high: 500}  # per draw
+    dispersions:                  # each {dist: …, bounds}; see DISPERSIONS and DISTRIBUTIONS
+      mass_scale: {dist: normal, mean: 1.0, std: 0.05, low: 0.85, high: 1.15}
+    claim: {tuned: tuned, static: static}  # the pair of the gust-peak comparison
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from flight_common.vehicle import VehicleParams
+
+from . import config
+from .batch_sim import Flight
+from .config import ConfigError
+from .scenario import ScenarioParams
+
+# name → (what it does, default value when not dispersed, integer?)
+DISPERSIONS = {
+    "mass_scale": ("true mass = nominal × value (the controller keeps the nominal)", 1.0, False),
+    "inertia_scale": ("true Jx, Jy, Jz = nominal × value, one value per axis", 1.0, False),
+    "motor_time_constant_s": ("the rotors' first-order lag [s]", None, False),
+    "motor_thrust_max_n": ("the rotors' maximum thrust [N] (the controller keeps the nominal)", None, False),
+    "gust_scale": ("every step gust's force and torque × value", 1.0, False),
+    "gust_time_shift_s": ("every step gust starts value [s] later", 0.0, False),
+    "gust_direction_rad": ("every step gust's force turned by value [rad] about NED down", 0.0, False),
+    "turbulence_scale": ("the turbulence's σ × value", 1.0, False),
+    "noise_scale": ("every sensor-noise σ × value", 1.0, False),
+    "latency_steps": ("control latency in control steps (integer ≥ 0)", 0, True),
+}
+MINIMUM = {"mass_scale": (0.0, True), "inertia_scale": (0.0, True), "motor_time_constant_s": (0.0, True),
+           "motor_thrust_max_n": (0.0, True), "gust_scale": (0.0, False), "turbulence_scale": (0.0, False),
+           "noise_scale": (0.0, False), "latency_steps": (0, False)}    # (least value, excluded?)
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std", "low", "high"),
+                 "loguniform": ("low", "high"), "integers": ("low", "high"), "choice": ("values",)}
+TOP_KEYS = ("seed", "draws", "chunk_size", "scenario", "vehicle", "duration_s", "controllers",
+            "sweeps", "dispersions", "claim")
+
+
+@dataclass(frozen=True)
+class Dist:
+    kind: str
+    args: dict
+
+    def sample(self, rng: np.random.Generator, size: int | None = None):
+        a = self.args
+        if self.kind == "uniform":
+            return rng.uniform(a["low"], a["high"], size)
+        if self.kind == "normal":          # clipped to its bounds: the bounds show in the rows
+            return np.clip(rng.normal(a["mean"], a["std"], size), a["low"], a["high"])
+        if self.kind == "loguniform":
+            return np.exp(rng.uniform(math.log(a["low"]), math.log(a["high"]), size))
+        if self.kind == "integers":
+            return rng.integers(a["low"], a["high"], size, endpoint=True)
+        return rng.choice(np.asarray(a["values"]), size)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    controller: str
+    param: str
+    grid: tuple | None = None
+    dist: Dist | None = None
+    index: int = 0               # its place in the file's sweeps: its random stream
+
+    @property
+    def column(self) -> str:
+        return f"param:{self.controller}:{self.param}"
+
+
+@dataclass(frozen=True)
+class Campaign:
+    source: str
+    seed: int
+    draws: int
+    chunk_size: int
+    vehicle: VehicleParams
+    scenario: ScenarioParams
+    controllers: dict            # label → (params, random sweeps of that label)
+    dispersions: dict = field(default_factory=dict)   # name → Dist
+    claim: tuple[str, str] | None = None
+    scenario_name: str = ""
+
+    def chunks(self) -> list[tuple[str, int, int]]:
+        """(controller label, first draw, end draw) of every Dask task, in a fixed order."""
+        return [(c, a, min(a + self.chunk_size, self.draws))
+                for c in self.controllers for a in range(0, self.draws, self.chunk_size)]
+
+
+def _fail(source, key, reason):
+    raise ConfigError(f"{source}: {key}: {reason}")
+
+
+def _number(source, key, v, integer=False, lo=None):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+        _fail(source, key, f"expected {'an integer' if integer else 'a number'}, got {v!r}")
+    if not math.isfinite(v) or (lo is not None and v < lo):
+        _fail(source, key, f"must be a finite number ≥ {lo}, got {v!r}" if lo is not None else
+              f"must be finite, got {v!r}")
+    return v
+
+
+def parse_dist(source: str, key: str, d, integer: bool = False) -> Dist:
+    if not isinstance(d, dict):
+        _fail(source, key, f"expected a mapping with dist: one of {', '.join(DISTRIBUTIONS)}")
+    kind = d.get("dist")
+    if kind not in DISTRIBUTIONS:
+        _fail(source, f"{key}.dist", f"must be one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
+    need = DISTRIBUTIONS[kind]
+    for k in d:
+        if k != "dist" and k not in need:
+            _fail(source, f"{key}.{k}", f"unknown key for dist {kind} (allowed: {', '.join(need)})")
+    for k in need:
+        if k not in d:
+            _fail(source, f"{key}.{k}", f"missing (dist {kind} needs {', '.join(need)})")
+    args = {}
+    if kind == "choice":
+        vals = d["values"]
+        if not isinstance(vals, list) or not vals:
+            _fail(source, f"{key}.values", "expected a non-empty list")
+        args["values"] = tuple(_number(source, f"{key}.values", v, integer) for v in vals)
+        return Dist(kind, args)
+    for k in need:
+        args[k] = _number(source, f"{key}.{k}", d[k], integer=integer or kind == "integers")
+    if args["low"] > args["high"]:
+        _fail(source, f"{key}.high", f"must be ≥ low ({args['low']}), got {args['high']}")
+    if kind == "normal" and args["std"] < 0:
+        _fail(source, f"{key}.std", f"must be ≥ 0, got {args['std']}")
+    if kind == "loguniform" and args["low"] <= 0:
+        _fail(source, f"{key}.low", f"must be > 0 for loguniform, got {args['low']}")
+    return Dist(kind, args)
+
+
+def _dotted(param: str, value) -> dict:
+    out = value
+    for part in reversed(param.split(".")):
+        out = {part: out}
+    return out
+
+
+def controller_variant(name: str, overrides: dict, source: str, key: str):
+    """The controller preset ``name`` with dotted-key overrides, built and validated."""
+    path = config.resolve("controller", name)
+    if not path.is_file():
+        _fail(source, key, f"no such controller {name!r} (presets: {', '.join(config.preset_names('controller'))})")
+    data = config._read_with_extends("controller", path, ())
+    for p, v in overrides.items():
+        data = config._merge(data, _dotted(p, v))
+    try:
+        return config.build("controller", data, f"{source}: {key} ({name})")
+    except ConfigError as e:
+        raise ConfigError(str(e)) from None
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise ConfigError(f"{src}: no such campaign file")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{src}: not valid YAML: {str(e).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{src}: top level: expected a mapping")
+    for k in data:
+        if k not in TOP_KEYS:
+            _fail(src, k, f"unknown key (allowed: {', '.join(TOP_KEYS)})")
+    for k in ("draws", "controllers", "scenario"):
+        if k not in data:
+            _fail(src, k, "missing")
+    seed = _number(src, "seed", data.get("seed", 0), integer=True, lo=0)
+    draws = _number(src, "draws", data["draws"], integer=True, lo=1)
+    chunk = _number(src, "chunk_size", data.get("chunk_size", 250), integer=True, lo=1)
+    vehicle = config.load("vehicle", str(data.get("vehicle", "default")))
+    scen = config.load("scenario", str(data["scenario"]))
+    if "duration_s" in data:
+        dur = _number(src, "duration_s", data["duration_s"], lo=0)
+        if dur <= scen.settle_after_s:
+            _fail(src, "duration_s", f"must exceed the scenario's settle_after_s ({scen.settle_after_s} s)")
+        scen = dataclasses.replace(scen, duration_s=float(dur))
+    ctrls = data["controllers"]
+    if not isinstance(ctrls, list) or not ctrls or not all(isinstance(c, str) for c in ctrls):
+        _fail(src, "controllers", "expected a non-empty list of controller preset names or paths")
+    if len(set(ctrls)) != len(ctrls):
+        _fail(src, "controllers", "a controller is named twice")
+    controllers = {c: (controller_variant(c, {}, src, f"controllers[{i}]"), ()) for i, c in enumerate(ctrls)}
+    for i, sw in enumerate(data.get("sweeps") or []):
+        key = f"sweeps[{i}]"
+        if not isinstance(sw, dict):
+            _fail(src, key, "expected a mapping")
+        for k in sw:
+            if k not in ("controller", "param", "grid", "dist", "low", "high", "mean", "std", "values"):
+                _fail(src, f"{key}.{k}", "unknown key (allowed: controller, param, grid, or a dist)")
+        c, p = sw.get("controller"), sw.get("param")
+        if c not in controllers:
+            _fail(src, f"{key}.controller", f"must be one of the controllers ({', '.join(ctrls)}), got {c!r}")
+        if not isinstance(p, str) or not p:
+            _fail(src, f"{key}.param", "expected a dotted controller key, e.g. defaults.l1")
+        if ("grid" in sw) == ("dist" in sw):
+            _fail(src, key, "give either grid: [values] or dist: … with its bounds")
+        if "grid" in sw:
+            grid = sw["grid"]
+            if not isinstance(grid, list) or not grid:
+                _fail(src, f"{key}.grid", "expected a non-empty list")
+            for v in grid:
+                label = f"{c}[{p}={v}]"
+                controllers[label] = (controller_variant(c, {p: v}, src, f"{key}.grid"), ())
+        else:
+            dist = parse_dist(src, key, {k: v for k, v in sw.items() if k not in ("controller", "param")})
+            for bound in ("low", "high"):           # both ends must build
+                if bound in dist.args:
+                    controller_variant(c, {p: dist.args[bound]}, src, f"{key}.{bound}")
+            params, sweeps = controllers[c]
+            controllers[c] = (params, sweeps + (Sweep(c, p, dist=dist, index=i),))
+    disp = {}
+    for k, d in (data.get("dispersions") or {}).items():
+        if k not in DISPERSIONS:
+            _fail(src, f"dispersions.{k}", f"unknown dispersion (allowed: {', '.join(DISPERSIONS)})")
+        disp[k] = parse_dist(src, f"dispersions.{k}", d, integer=DISPERSIONS[k][2])
+        lo = disp[k].args.get("low", min(disp[k].args.get("values", (0,))))
+        least, open_ = MINIMUM.get(k, (-math.inf, False))
+        if lo < least or (open_ and lo == least):
+            _fail(src, f"dispersions.{k}.low", f"must be {'>' if open_ else '≥'} {least:g}, got {lo}")
+    claim = None
+    if "claim" in data:
+        cl = data["claim"]
+        if not isinstance(cl, dict) or set(cl) != {"tuned", "static"}:
+            _fail(src, "claim", "expected {tuned: CONTROLLER, static: CONTROLLER}")
+        for k in ("tuned", "static"):
+            if cl[k] not in controllers:
+                _fail(src, f"claim.{k}", f"must be one of the controllers, got {cl[k]!r}")
+        claim = (cl["tuned"], cl["static"])
+    elif "tuned" in controllers and "static" in controllers:
+        claim = ("tuned", "static")
+    return Campaign(src, seed, draws, chunk, vehicle, scen, controllers, disp, claim, str(data["scenario"]))
+
+
+def plant_seed(seed: int, i: int) -> int:
+    return int(np.random.SeedSequence(seed, spawn_key=(i, 1)).generate_state(1, np.uint64)[0] >> 1)
+
+
+def draw_values(camp: Campaign, i: int) -> dict:
+    """The dispersed values of draw i (the default of every dispersion not named)."""
+    v0 = camp.vehicle
+    out = {"seed": plant_seed(camp.seed, i)}
+    for k_idx, (name, (_, default, integer)) in enumerate(DISPERSIONS.items()):
+        dist = camp.dispersions.get(name)
+        size = 3 if name == "inertia_scale" else None
+        if dist is None:
+            if name == "motor_time_constant_s":
+                default = v0.motor_time_constant_s
+            elif name == "motor_thrust_max_n":
+                default = v0.motor_thrust_max_n
+            val = [default] * 3 if size else default
+        else:
+            rng = np.random.default_rng(np.random.SeedSequence(camp.seed, spawn_key=(i, 2, k_idx)))
+            val = dist.sample(rng, size)
+            val = [float(x) for x in val] if size else (int(val) if integer else float(val))
+        if size:
+            out.update({f"{name}_{ax}": float(x) for ax, x in zip("xyz", val)})
+        else:
+            out[name] = val
+    return out
+
+
+def sweep_values(camp: Campaign, label: str, i: int) -> dict:
+    """column → value of the random controller sweeps of ``label`` in draw i."""
+    out = {}
+    for sw in camp.controllers[label][1]:
+        rng = np.random.default_rng(np.random.SeedSequence(camp.seed, spawn_key=(i, 3, sw.index)))
+        v = sw.dist.sample(rng)
+        out[sw.column] = int(v) if sw.dist.kind == "integers" else float(v)
+    return out
+
+
+def _turn(f, angle: float):
+    c, s = math.cos(angle), math.sin(angle)
+    return (c * f[0] - s * f[1], s * f[0] + c * f[1], f[2])
+
+
+def dispersed_flight(camp: Campaign, params, values: dict) -> Flight:
+    """The flight of one draw (``draw_values``) with controller ``params``."""
+    scen, v0 = camp.scenario, camp.vehicle
+    g, ts, ang, tb = (values["gust_scale"], values["gust_time_shift_s"], values["gust_direction_rad"],
+                      values["turbulence_scale"])
+    dist = []
+    for d in scen.disturbances:
+        if d.kind == "step":
+            d = dataclasses.replace(d, force_ned_n=tuple(g * x for x in _turn(d.force_ned_n, ang)),
+                                    torque_frd_nm=tuple(g * x for x in d.torque_frd_nm),
+                                    start_s=max(0.0, d.start_s + ts))
+        elif d.kind == "turbulence":
+            d = dataclasses.replace(d, force_ned_n=tuple(tb * x for x in d.force_ned_n),
+                                    torque_frd_nm=tuple(tb * x for x in d.torque_frd_nm))
+        dist.append(d)
+    ns = values["noise_scale"]
+    noise = dataclasses.replace(scen.noise, **{f.name: ns * getattr(scen.noise, f.name)
+                                               for f in dataclasses.fields(scen.noise)})
+    s = dataclasses.replace(scen, disturbances=tuple(dist), noise=noise, seed=values["seed"],
+                            latency_s=values["latency_steps"] / scen.control_rate_hz)
+    mm = scen.mismatch
+    inertia = tuple(a * values[f"inertia_scale_{ax}"] for a, ax in zip(mm.inertia_scale, "xyz"))
+    true = dataclasses.replace(v0.scaled(mm.mass_scale * values["mass_scale"], inertia),
+                               motor_time_constant_s=values["motor_time_constant_s"],
+                               motor_thrust_max_n=values["motor_thrust_max_n"])
+    return Flight(v0, params, s, true_vehicle=true)
+
+
+def chunk_flights(camp: Campaign, label: str, a: int, b: int) -> tuple[list[Flight], list[dict]]:
+    """The flights of draws a..b−1 for one controller, and each draw's values (row columns)."""
+    params, sweeps = camp.controllers[label]
+    base_name = sweeps[0].controller if sweeps else None
+    flights, rows = [], []
+    for i in range(a, b):
+        values = draw_values(camp, i)
+        sv = sweep_values(camp, label, i)
+        p = params
+        if sv:
+            p = controller_variant(base_name, {sw.param: sv[sw.column] for sw in sweeps},
+                                   camp.source, f"sweeps ({label})")
+        flights.append(dispersed_flight(camp, p, values))
+        rows.append({"draw": i, "controller": label, **values, **sv})
+    return flights, rows
