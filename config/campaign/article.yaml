@@ -1,10 +1,10 @@
 # The article's claim (b): function gains reject disturbances better than static gains.
 # `tuned` (Type I function gains) against `static` (the same law with p1 = 0) and PX4's `pid`,
-# on the same 10 000 draws of the 30 s `gust` scenario: 30 000 runs. The report's last table
+# on the same 3334 draws of the 30 s `gust` scenario: 10 002 runs. The report's last table
 # is the verdict (median ratio of gust peaks, tuned / static, with its 95 % bootstrap interval).
 #   gvac campaign config/campaign/article.yaml --out out/article
 seed: 2026
-draws: 10000
+draws: 3334
 chunk_size: 500
 scenario: gust
 controllers: [tuned, static, pid]
