@@ -56,7 +56,8 @@ ALLOWED = {     # besides the standard library and the layer itself (the README'
     "law": {"flight_common", "numpy"},
     "mavlink_bridge": {"flight_common", "pymavlink"},
     "sitl_plant": {"flight_common", "mavlink_bridge", "numpy"},
-    "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "numpy", "yaml", "matplotlib", "tqdm"},
+    "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "numpy", "yaml", "matplotlib", "tqdm",
+             "dask", "pyarrow"},       # dask and pyarrow: gvac campaign only (the `campaign` extra)
 }
 
 
@@ -156,6 +157,21 @@ def test_the_offboard_process_imports_without_the_simulator():
             "print(sorted(m for m, v in sys.modules.items() if m.startswith('sitl_plant') and v is not None))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_the_batch_modules_sit_in_the_layers_of_their_scalar_twins():
+    """The batch law imports only what the law may, the batch plant only what the plant may."""
+    graph = project_modules()
+    assert {"gvac.law.batch", "gvac.law.batch_pid", "sitl_plant.batch", "sitl_plant.batch_env"} <= set(graph)
+    assert not any(i.startswith(("gvac.apps", "sitl_plant")) for i in graph["gvac.law.batch"] | graph["gvac.law.batch_pid"])
+    assert not any(i.startswith("gvac") for i in graph["sitl_plant.batch"] | graph["sitl_plant.batch_env"])
+
+
+def test_the_companion_install_needs_neither_dask_nor_pyarrow():
+    code = ("import sys; sys.modules['dask'] = None; sys.modules['pyarrow'] = None; "
+            "import gvac.apps.offboard, gvac.apps.cli, gvac.apps.sim, gvac.apps.batch_sim; print('ok')")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
 
 
 def test_blocking_the_simulator_is_noticed():

@@ -127,8 +127,9 @@ def write_report(table, camp: Campaign, out: Path) -> dict:
         k, n = int(div[m].sum()), int(m.sum())
         lo, hi = wilson_interval(k, n)
         figures["failure"][c] = (k, n, lo, hi)
-        lines.append(f"| {c} | {k} | {n} | {_f(k / n if n else math.nan)} | [{_f(lo)}, {_f(hi)}] |")
-        ax.errorbar([i], [k / n if n else 0], yerr=[[k / n - lo], [hi - k / n]], fmt="o", capsize=4)
+        rate = k / n if n else math.nan
+        lines.append(f"| {c} | {k} | {n} | {_f(rate)} | [{_f(lo)}, {_f(hi)}] |")
+        ax.errorbar([i], [rate], yerr=[[max(0.0, rate - lo)], [max(0.0, hi - rate)]], fmt="o", capsize=4)
     ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
     ax.set_ylabel("failure rate (95 % Wilson)")
     fig.tight_layout()

@@ -130,6 +130,8 @@ def parse_dist(source: str, key: str, d, integer: bool = False) -> Dist:
     kind = d.get("dist")
     if kind not in DISTRIBUTIONS:
         _fail(source, f"{key}.dist", f"must be one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
+    if integer and kind not in ("integers", "choice"):
+        _fail(source, f"{key}.dist", f"an integer: must be integers or choice, got {kind!r}")
     need = DISTRIBUTIONS[kind]
     for k in d:
         if k != "dist" and k not in need:
