@@ -1,0 +1,132 @@
+"""Benchmark of the batch engine and campaigns (issue 11): prints measured figures, asserts nothing.
+
+    python bench/bench_batch.py --json FILE [--dask] [--campaign FILE.yaml]
+
+1. Vehicle-physics-steps per second, GVAC (`tuned`) in the loop at 250 Hz on the `gust`
+   scenario (1 kHz RK4, motors, mixer, drag, ground, step gusts, turbulence, sensor noise):
+   the scalar engine (``sim.simulate``) and the batch engine (``simulate_batch``) at
+   N = 1, 100, 1000, 10000, in this one process (best of ``--repeats``; the batch figure
+   counts the stepping loop, not building the N vehicles). Written to FILE as
+   {"scalar_steps_per_s": …, "batch_steps_per_s": {"1": …, …}, "cpu": …}.
+2. ``--dask``: one campaign (40 draws of 10 s `gust`, 8 chunks) on a LocalCluster with 1
+   worker and then with 2: wall times and their ratio.
+3. ``--campaign FILE``: the wall time of that whole campaign (e.g. config/campaign/article.yaml,
+   10 002 runs of 30 s `gust`), report included, into a temporary folder.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from gvac.apps import config
+from gvac.apps.batch_sim import Flight, simulate_batch
+from gvac.apps.sim import simulate
+
+SIZES = (1, 100, 1000, 10000)
+SIM_S = {1: 4.0, 100: 2.0, 1000: 0.5, 10000: 0.12}     # simulated seconds per measurement
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def scalar_rate(repeats: int) -> float:
+    v, c = config.load("vehicle", "default"), config.load("controller", "tuned")
+    s = dataclasses.replace(config.load("scenario", "gust"), duration_s=10.0)
+    best = 0.0
+    for _ in range(repeats):
+        r = simulate(v, c, s)
+        best = max(best, s.duration_s * s.physics_rate_hz / r.metrics["wall_time_s"])
+    return best
+
+
+def batch_rate(n: int, repeats: int) -> float:
+    v, c = config.load("vehicle", "default"), config.load("controller", "tuned")
+    s = dataclasses.replace(config.load("scenario", "gust"), duration_s=SIM_S[n])
+    flights = [Flight(v, c, dataclasses.replace(s, seed=i)) for i in range(n)]
+    best = 0.0
+    for _ in range(repeats):
+        r = simulate_batch(flights)
+        best = max(best, n * r.physics_steps / r.wall_time_s)
+    return best
+
+
+DASK_CAMPAIGN = """seed: 3
+draws: 40
+chunk_size: 5
+scenario: gust
+duration_s: 10.5
+controllers: [tuned]
+dispersions:
+  mass_scale: {dist: uniform, low: 0.9, high: 1.1}
+  gust_scale: {dist: uniform, low: 0.5, high: 1.5}
+"""
+
+
+def dask_ratio() -> dict:
+    from gvac.apps.campaign import run_campaign
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "dask.yaml"
+        path.write_text(DASK_CAMPAIGN)
+        for w in (1, 2):
+            t0 = time.perf_counter()
+            run_campaign(path, Path(tmp) / f"w{w}", workers=w, progress=False, report=False)
+            out[str(w)] = time.perf_counter() - t0
+    out["ratio_1_over_2"] = out["1"] / out["2"]
+    return out
+
+
+def campaign_time(path: str) -> dict:
+    from gvac.apps.campaign import run_campaign
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        stats = run_campaign(path, Path(tmp) / "out", progress=False)
+        return {"file": path, "runs": stats["rows"], "wall_s": time.perf_counter() - t0,
+                "vehicle_steps": stats["vehicle_steps"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", required=True, metavar="FILE")
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--dask", action="store_true", help="also time 1 against 2 Dask workers")
+    ap.add_argument("--campaign", default=None, metavar="FILE.yaml", help="also time this campaign")
+    args = ap.parse_args()
+    data: dict = {"cpu": cpu_name(), "cores": os.cpu_count(), "scenario": "gust", "controller": "tuned",
+                  "physics_hz": 1000, "control_hz": 250}
+    data["scalar_steps_per_s"] = scalar_rate(args.repeats)
+    print(f"scalar engine: {data['scalar_steps_per_s']:,.0f} vehicle-steps/s", flush=True)
+    data["batch_steps_per_s"] = {}
+    for n in SIZES:
+        r = batch_rate(n, args.repeats)
+        data["batch_steps_per_s"][str(n)] = r
+        print(f"batch engine N = {n:>5}: {r:,.0f} vehicle-steps/s "
+              f"({r / data['scalar_steps_per_s']:.1f}× scalar)", flush=True)
+    if args.dask:
+        data["dask_wall_s"] = dask_ratio()
+        d = data["dask_wall_s"]
+        print(f"Dask campaign (40 draws × 10.5 s, 8 chunks): 1 worker {d['1']:.1f} s, 2 workers "
+              f"{d['2']:.1f} s, ratio {d['ratio_1_over_2']:.2f}×", flush=True)
+    if args.campaign:
+        data["campaign"] = campaign_time(args.campaign)
+        c = data["campaign"]
+        print(f"campaign {c['file']}: {c['runs']} runs in {c['wall_s']:.0f} s", flush=True)
+    Path(args.json).write_text(json.dumps(data, indent=1) + "\n")
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
