@@ -20,11 +20,13 @@ import numpy as np
 from flight_common.vehicle import VehicleParams
 from sitl_plant.batch import BatchPlant
 
-from ..law.batch import BatchGvac, quat_to_euler, wrap_pi
+from ..law.batch import BatchCommand, BatchGvac, BatchStatus, quat_to_euler, wrap_pi
 from ..law.batch_pid import BatchPid
+from ..law.batch_predictor import BatchDelayPredictor
 from ..law.baselines import PidParams
 from ..law.controller import CHANNELS
 from ..law.params import ControllerParams, vehicle_model
+from ..law.predictor import delay_setting
 from .scenario import ScenarioParams, reference_at
 from .sim import steps_per_control
 
@@ -96,6 +98,54 @@ def make_controller_batch(flights: Sequence[Flight], exact: bool = False):
     raise ValueError(f"no batch version of the {kind.__name__} controller")
 
 
+def horizon_of(f: Flight) -> float:
+    """The delay-compensation horizon [s] ``sim.simulate`` uses for this flight."""
+    setting = delay_setting(f.controller.delay_compensation)
+    return f.scenario.latency_s if setting is None else setting
+
+
+class _Group:
+    """The flights of a batch that share one delay-compensation horizon: one batch controller
+    (the state stamps it sees are shifted by the horizon) and, if the horizon is > 0, one
+    batch predictor, as ``sim.simulate`` has per flight."""
+
+    def __init__(self, flights, idx, horizon, exact):
+        self.idx, self.horizon = idx, horizon
+        self.ctrl = make_controller_batch([flights[i] for i in idx], exact)
+        self.pred = (BatchDelayPredictor([vehicle_model(flights[i].vehicle) for i in idx])
+                     if horizon > 0.0 else None)
+
+    def update(self, stamp, t, p, v, q, w, ref, ref_params, rates_out):
+        if len(self.idx) != p.shape[1]:
+            p, v, q, w = (a[:, self.idx] for a in (p, v, q, w))
+        if self.pred is None:
+            return self.ctrl.update(stamp, p, v, q, w, ref, rates_out=rates_out)
+        stamp, p, v, q, w = self.pred.predict(stamp, p, v, q, w, self.horizon)
+        cmd, st = self.ctrl.update(stamp, p, v, q, w, reference_at(ref_params, t + self.horizon),
+                                   rates_out=rates_out)
+        self.pred.record(t + self.horizon, cmd.thrust_n, cmd.torque_frd_nm)
+        return cmd, st
+
+
+def _merge(groups, parts, n):
+    """One (BatchCommand, BatchStatus) over all flights from the groups' parts."""
+    if len(parts) == 1:
+        return parts[0]
+    cmds = [c for c, _ in parts]
+    sts = [s for _, s in parts]
+
+    def scatter(arrays, lead):
+        out = np.empty(lead + (n,), dtype=arrays[0].dtype)
+        for g, a in zip(groups, arrays):
+            out[..., g.idx] = a
+        return out
+    rates = None if cmds[0].rates_frd_radps is None else scatter([c.rates_frd_radps for c in cmds], (3,))
+    cmd = BatchCommand(scatter([c.thrust_n for c in cmds], ()), scatter([c.torque_frd_nm for c in cmds], (3,)),
+                       rates)
+    fields = {f: scatter([getattr(s, f) for s in sts], (4,)) for f in BatchStatus._fields[2:]}
+    return cmd, BatchStatus(sts[0].time_s, scatter([s.delta for s in sts], ()), **fields)
+
+
 def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
                    exact: bool = False) -> BatchResult:
     """Fly every flight to the end (torque output); figures per flight as ``bench`` names them.
@@ -109,7 +159,8 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
     plant = BatchPlant([f.plant_vehicle() for f in flights], dt=dt,
                        disturbances=[f.scenario.disturbances for f in flights],
                        noise=[f.scenario.noise for f in flights], seeds=[f.scenario.seed for f in flights])
-    ctrl = make_controller_batch(flights, exact)
+    horizons = np.array([horizon_of(f) for f in flights])
+    groups = [_Group(flights, np.nonzero(horizons == h)[0], float(h), exact) for h in np.unique(horizons)]
     delay = np.array([latency_steps(f.scenario.latency_s, dt) for f in flights])
     same_delay = bool((delay == delay[0]).all())
     depth = int(delay.max()) // ratio + 2
@@ -126,7 +177,8 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
             if k % ratio == 0:
                 p, v, q, w = plant.measure()
                 ref = reference_at(scen.reference, t)
-                cmd, st = ctrl.update(plant.t, p, v, q, w, ref, rates_out=bool(record))
+                parts = [g.update(plant.t, t, p, v, q, w, ref, scen.reference, bool(record)) for g in groups]
+                cmd, st = _merge(groups, parts, n)
                 j = k // ratio
                 queue[j % depth, 0] = cmd.thrust_n
                 queue[j % depth, 1:] = cmd.torque_frd_nm
