@@ -42,6 +42,7 @@ SCENARIOS = ("paper", "steps", "turbulence", "gust", "mismatch", "aggressive", "
 QUICK_SCENARIOS = ("paper", "steps", "turbulence")
 DISTURBANCE_SCENARIOS = ("steps", "turbulence", "gust")
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
+KEEP_MARKER = "<!-- kept by gvac bench --docs: other benchmarks below -->"
 U_COL = {"z": "cmd_thrust_n", "roll": "cmd_tx_nm", "pitch": "cmd_ty_nm", "yaw": "cmd_tz_nm"}
 UNIT = {"z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
 
@@ -323,7 +324,10 @@ def run(opts: BenchOptions, argv_text: str) -> dict:
     (opts.out / "BENCH.md").write_text(report({**data, "plots_here": True}, scenarios))
     if opts.docs is not None and not opts.quick:
         opts.docs.parent.mkdir(parents=True, exist_ok=True)
-        opts.docs.write_text(report({**data, "plots_here": False}, scenarios))
+        # what follows KEEP_MARKER in the file (figures of other benchmarks) is kept
+        old = opts.docs.read_text() if opts.docs.exists() else ""
+        tail = old[old.index(KEEP_MARKER):] if KEEP_MARKER in old else ""
+        opts.docs.write_text(report({**data, "plots_here": False}, scenarios) + ("\n" + tail if tail else ""))
     return data
 
 

@@ -185,6 +185,9 @@ def cmd_bench(args) -> int:
 
 def cmd_campaign(args) -> int:
     try:
+        import dask.distributed  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+
         from .campaign import run_campaign
     except ImportError as e:
         raise ConfigError(f"command line: gvac campaign needs the campaign extra "
