@@ -210,8 +210,9 @@ def write_report(table, camp: Campaign, out: Path) -> dict:
                        f"{tuned} better" if hi < 1.0 else f"{static} better" if lo > 1.0 else "no difference shown")
             figures["claim"][ch] = (int(x.size), med, lo, hi, verdict)
             lines.append(f"| {ch} | {x.size} | {_f(med, '.4f')} | [{_f(lo, '.4f')}, {_f(hi, '.4f')}] | {verdict} |")
-            if x.size:
-                ax.hist(x, bins=40)
+            if x.size and (x > 0).all():
+                ax.hist(x, bins=np.geomspace(x.min(), x.max(), 41) if x.max() > x.min() else 10)
+                ax.set_xscale("log")
                 ax.axvline(1.0, color="k", lw=0.8)
             ax.set_title(f"gust peak ratio {ch}")
         fig.tight_layout()
