@@ -14,6 +14,7 @@ ground contact → t += dt.
 from __future__ import annotations
 
 import math
+import os
 from typing import Sequence
 
 import numpy as np
@@ -22,6 +23,9 @@ from flight_common.environment import DisturbanceParams, NoiseParams
 from flight_common.vehicle import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, VehicleParams
 
 from .batch_env import BatchDisturbances, BatchSensors, plant_streams
+from .batch_jit import rk4_kernel
+
+JIT_ENV = "GVAC_BATCH_JIT"      # 0: the numpy RK4 step even where numba is installed
 
 if (ROLL_SIGN, PITCH_SIGN, YAW_SIGN) != ((-1.0, 1.0, 1.0, -1.0), (1.0, -1.0, 1.0, -1.0), (1.0, 1.0, -1.0, -1.0)):
     raise ImportError("sitl_plant.batch writes PX4 quad-x's rotor signs out in _wrench: port the new layout")
@@ -46,9 +50,9 @@ class BatchVehicles:
         self.jzy, self.jxz, self.jyx = self.jz - self.jy, self.jx - self.jz, self.jy - self.jx
         self.a = _col([p.arm_projection_m for p in v])
         self.kappa = _col([p.yaw_moment_coeff_m for p in v])
-        self.dl = _col([p.drag_linear_nspm for p in v]).T
-        self.dq = _col([p.drag_quadratic_ns2pm2 for p in v]).T
-        self.da = _col([p.drag_angular_nmspr for p in v]).T
+        self.dl = np.ascontiguousarray(_col([p.drag_linear_nspm for p in v]).T)
+        self.dq = np.ascontiguousarray(_col([p.drag_quadratic_ns2pm2 for p in v]).T)
+        self.da = np.ascontiguousarray(_col([p.drag_angular_nmspr for p in v]).T)
         self.ndl, self.ndq = -self.dl, self.dq
         self.tau_m = _col([p.motor_time_constant_s for p in v])
         self.t_min = _col([p.motor_thrust_min_n for p in v])
@@ -97,9 +101,11 @@ class BatchPlant:
     def __init__(self, vehicles: Sequence[VehicleParams], *, dt: float = 1e-3,
                  disturbances: Sequence[tuple[DisturbanceParams, ...]] | None = None,
                  noise: Sequence[NoiseParams] | None = None, seeds: Sequence[int] | None = None,
-                 initial_yaw_rad: float = 0.0, disturbance_t0: float = 0.0):
+                 initial_yaw_rad: float = 0.0, disturbance_t0: float = 0.0, jit: bool | None = None):
         """``disturbances``, ``noise`` and ``seeds`` give one entry per vehicle; every vehicle's
-        list of disturbances must have the same kinds in the same order (values may differ)."""
+        list of disturbances must have the same kinds in the same order (values may differ).
+        ``jit``: the RK4 step compiled by numba (``batch_jit``; the same numbers); None: where
+        numba is installed, unless the environment sets GVAC_BATCH_JIT=0."""
         if not dt > 0.0:
             raise ValueError(f"physics dt must be > 0 s, got {dt}")
         self.vp = vp = BatchVehicles(vehicles)
@@ -128,6 +134,11 @@ class BatchPlant:
         # per-vehicle constants of the RK4 step, as make_stepper computes them (math.exp)
         self._e_half = _col([math.exp(-0.5 * dt / tm) for tm in vp.tau_m])
         self._e_full = self._e_half * self._e_half
+        if jit is None:
+            jit = rk4_kernel is not None and os.environ.get(JIT_ENV, "1") != "0"
+        if jit and rk4_kernel is None:
+            raise ValueError("jit=True needs numba (pip install numba)")
+        self.jit = jit
 
     # -- commands --------------------------------------------------------------------
     def command_wrench(self, thrust_n, torque_frd_nm, mask=None) -> None:
@@ -186,6 +197,13 @@ class BatchPlant:
 
     def _rk4(self, x, motors, motor_cmd, h, fe, te):
         e_half, e_full = self._e_half, self._e_full
+        if self.jit:
+            vp = self.vp
+            xn, fm = np.empty_like(x), np.empty_like(motors)
+            rk4_kernel(x, motors, motor_cmd, h, np.ascontiguousarray(fe), np.ascontiguousarray(te),
+                       e_half, e_full, vp.m_inv, vp.g, vp.jx, vp.jy, vp.jz, vp.jzy, vp.jxz, vp.jyx,
+                       vp.a, vp.kappa, vp.ndl, vp.dq, vp.da, xn, fm)
+            return xn, fm
         hm = motor_cmd + (motors - motor_cmd) * e_half
         fm = motor_cmd + (motors - motor_cmd) * e_full
         w_half = self._wrench(hm)

@@ -43,11 +43,11 @@ class _Blocks:
 
     def next(self) -> np.ndarray:
         if self.pos == self.block:
-            buf, rngs = self.buf, self.rngs
+            buf, rngs, shape = self.buf, self.rngs, (self.block, self.width)
             for i in self.idx:
-                rngs[i].standard_normal(out=buf[i])
+                buf[i] = rngs[i].standard_normal(shape)
             self.pos = 0
-        out = self.buf[:, self.pos, :].T
+        out = self.buf[:, self.pos, :].T            # (width, n), one cache line per vehicle
         self.pos += 1
         return out
 

@@ -86,3 +86,25 @@ def test_a_batch_refuses_flights_it_cannot_share(vehicle, tuned):
     with pytest.raises(ValueError, match="share duration"):
         simulate_batch([Flight(vehicle, tuned, scen),
                         Flight(vehicle, tuned, dataclasses.replace(scen, duration_s=5.0))])
+
+
+def test_the_compiled_rk4_step_is_the_numpy_step_to_the_last_bit(vehicle):
+    pytest.importorskip("numba")
+    from sitl_plant.batch import BatchPlant
+    scen = config.load("scenario", "gust")
+    rng = np.random.default_rng(4)
+    vs = [dataclasses.replace(vehicle, mass_kg=rng.uniform(1.5, 2.1), motor_time_constant_s=rng.uniform(0.01, 0.04),
+                              drag_quadratic_ns2pm2=tuple(rng.uniform(0.0, 0.2, 3))) for _ in range(50)]
+    plants = [BatchPlant(vs, disturbances=[scen.disturbances] * 50, noise=[scen.noise] * 50,
+                         seeds=list(range(50)), jit=jit) for jit in (False, True)]
+    cmds = np.random.default_rng(5).uniform(3.0, 8.0, (30, 4, 50))
+    highest = 0.0
+    for k in range(3000):                      # take-off, tumbling, landing again on the ground
+        for p in plants:
+            if k % 100 == 0:
+                p.motor_cmd = cmds[k // 100]
+            p.step()
+        highest = min(highest, float(plants[0].x[2].min()))
+    assert np.array_equal(plants[0].x, plants[1].x) and np.array_equal(plants[0].motors, plants[1].motors)
+    assert np.array_equal(plants[0].landed, plants[1].landed)
+    assert highest < -1.0 and plants[0].landed.any()     # they flew, and some came down

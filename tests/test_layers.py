@@ -56,7 +56,7 @@ ALLOWED = {     # besides the standard library and the layer itself (the README'
     "impair": set(),
     "law": {"flight_common", "numpy"},
     "mavlink_bridge": {"flight_common", "pymavlink"},
-    "sitl_plant": {"flight_common", "mavlink_bridge", "numpy"},
+    "sitl_plant": {"flight_common", "mavlink_bridge", "numpy", "numba"},   # numba: batch_jit, optional
     "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "impair", "numpy", "yaml", "matplotlib",
              "tqdm", "dask", "pyarrow"},    # dask and pyarrow: gvac campaign only (the `campaign` extra)
 }
@@ -169,7 +169,7 @@ def test_the_batch_modules_sit_in_the_layers_of_their_scalar_twins():
 
 
 def test_the_companion_install_needs_neither_dask_nor_pyarrow():
-    code = ("import sys; sys.modules['dask'] = None; sys.modules['pyarrow'] = None; "
+    code = ("import sys; sys.modules['dask'] = None; sys.modules['pyarrow'] = None; sys.modules['numba'] = None; "
             "import gvac.apps.offboard, gvac.apps.cli, gvac.apps.sim, gvac.apps.batch_sim; print('ok')")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr

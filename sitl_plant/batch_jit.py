@@ -1,0 +1,82 @@
+"""The RK4 step of ``BatchPlant`` compiled with numba, when numba is installed (optional).
+
+One loop over the vehicles, each step the scalar ``make_stepper`` code with plain floats, in
+the same order of operations; numba compiles without fast-math (no reassociation, no fused
+multiply-add), so the result is the numpy step's to the last bit (tests/test_batch.py checks
+it), only faster: the numpy step is bound by one pass over memory per operation.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:          # the numpy step is used
+    numba = None
+
+
+def _rk4_kernel(x, motors, cmd, h, fe, te, e_half, e_full, m_inv, g, jx, jy, jz, jzy, jxz, jyx,
+                a, kappa, ndl, dq, da, xn, fm):
+    n = x.shape[1]
+    k = np.empty((4, 13))
+    for i in range(n):
+        c0, c1, c2, c3 = cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i]
+        m0, m1, m2, m3 = motors[0, i], motors[1, i], motors[2, i], motors[3, i]
+        eh, ef = e_half[i], e_full[i]
+        hm0, hm1, hm2, hm3 = c0 + (m0 - c0) * eh, c1 + (m1 - c1) * eh, c2 + (m2 - c2) * eh, c3 + (m3 - c3) * eh
+        f0, f1, f2, f3 = c0 + (m0 - c0) * ef, c1 + (m1 - c1) * ef, c2 + (m2 - c2) * ef, c3 + (m3 - c3) * ef
+        fm[0, i], fm[1, i], fm[2, i], fm[3, i] = f0, f1, f2, f3
+        hh = 0.5 * h
+        for s in range(4):
+            if s == 0:
+                t1, t2, t3, t4 = m0, m1, m2, m3
+            elif s == 3:
+                t1, t2, t3, t4 = f0, f1, f2, f3
+            else:
+                t1, t2, t3, t4 = hm0, hm1, hm2, hm3
+            if s == 0:
+                vn, ve, vd = x[3, i], x[4, i], x[5, i]
+                qw, qx, qy, qz = x[6, i], x[7, i], x[8, i], x[9, i]
+                p, q, r = x[10, i], x[11, i], x[12, i]
+            else:
+                hs = h if s == 3 else hh
+                vn, ve, vd = x[3, i] + hs * k[s - 1, 3], x[4, i] + hs * k[s - 1, 4], x[5, i] + hs * k[s - 1, 5]
+                qw, qx = x[6, i] + hs * k[s - 1, 6], x[7, i] + hs * k[s - 1, 7]
+                qy, qz = x[8, i] + hs * k[s - 1, 8], x[9, i] + hs * k[s - 1, 9]
+                p, q, r = x[10, i] + hs * k[s - 1, 10], x[11, i] + hs * k[s - 1, 11], x[12, i] + hs * k[s - 1, 12]
+            thrust = t1 + t2 + t3 + t4
+            tx = a[i] * (-t1 + t2 + t3 - t4)
+            ty = a[i] * (t1 - t2 + t3 - t4)
+            tz = kappa[i] * (t1 + t2 - t3 - t4)
+            xx, yy, zz = qx * qx, qy * qy, qz * qz
+            xy, xz, yz = qx * qy, qx * qz, qy * qz
+            wx, wy, wz = qw * qx, qw * qy, qw * qz
+            r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+            r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+            r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+            ub = r00 * vn + r10 * ve + r20 * vd
+            vb = r01 * vn + r11 * ve + r21 * vd
+            wb = r02 * vn + r12 * ve + r22 * vd
+            fx = ndl[0, i] * ub - dq[0, i] * abs(ub) * ub
+            fy = ndl[1, i] * vb - dq[1, i] * abs(vb) * vb
+            fz = ndl[2, i] * wb - dq[2, i] * abs(wb) * wb - thrust
+            k[s, 0], k[s, 1], k[s, 2] = vn, ve, vd
+            k[s, 3] = (r00 * fx + r01 * fy + r02 * fz + fe[0, i]) * m_inv[i]
+            k[s, 4] = (r10 * fx + r11 * fy + r12 * fz + fe[1, i]) * m_inv[i]
+            k[s, 5] = (r20 * fx + r21 * fy + r22 * fz + fe[2, i]) * m_inv[i] + g[i]
+            k[s, 6] = 0.5 * (-qx * p - qy * q - qz * r)
+            k[s, 7] = 0.5 * (qw * p + qy * r - qz * q)
+            k[s, 8] = 0.5 * (qw * q - qx * r + qz * p)
+            k[s, 9] = 0.5 * (qw * r + qx * q - qy * p)
+            k[s, 10] = (tx + te[0, i] - da[0, i] * p - jzy[i] * q * r) / jx[i]
+            k[s, 11] = (ty + te[1, i] - da[1, i] * q - jxz[i] * p * r) / jy[i]
+            k[s, 12] = (tz + te[2, i] - da[2, i] * r - jyx[i] * p * q) / jz[i]
+        h6 = h / 6.0
+        for j in range(13):
+            xn[j, i] = x[j, i] + h6 * (k[0, j] + 2.0 * (k[1, j] + k[2, j]) + k[3, j])
+        nq = np.sqrt(xn[6, i] * xn[6, i] + xn[7, i] * xn[7, i] + xn[8, i] * xn[8, i] + xn[9, i] * xn[9, i])
+        for j in range(6, 10):
+            xn[j, i] /= nq
+
+
+rk4_kernel = numba.njit(cache=True, error_model="numpy")(_rk4_kernel) if numba is not None else None
