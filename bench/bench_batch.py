@@ -2,12 +2,14 @@
 
     python bench/bench_batch.py --json FILE [--dask] [--campaign FILE.yaml]
 
-1. Vehicle-physics-steps per second, GVAC (`tuned`) in the loop at 250 Hz on the `gust`
-   scenario (1 kHz RK4, motors, mixer, drag, ground, step gusts, turbulence, sensor noise):
-   the scalar engine (``sim.simulate``) and the batch engine (``simulate_batch``) at
-   N = 1, 100, 1000, 10000, in this one process (best of ``--repeats``; the batch figure
-   counts the stepping loop, not building the N vehicles). Written to FILE as
-   {"scalar_steps_per_s": …, "batch_steps_per_s": {"1": …, …}, "cpu": …}.
+1. Vehicle-physics-steps per second, GVAC (`tuned`) in the loop at 250 Hz, 1 kHz RK4 with
+   motors, mixer, drag and ground: the scalar engine (``sim.simulate``) and the batch engine
+   (``simulate_batch``) at N = 1, 100, 1000, 10000, in this one process (best of
+   ``--repeats``; the batch figure counts the stepping loop, not building the N vehicles).
+   On the article's `paper` scenario (the top-level keys) and on `gust` (step gusts,
+   turbulence and sensor noise, whose seeded normal draws cost the same per vehicle as in
+   the scalar engine: key "gust"). Written to FILE as {"scalar_steps_per_s": …,
+   "batch_steps_per_s": {"1": …, …}, "gust": {…}, "cpu": …}.
 2. ``--dask``: one campaign (40 draws of 10 s `gust`, 8 chunks) on a LocalCluster with 1
    worker and then with 2: wall times and their ratio.
 3. ``--campaign FILE``: the wall time of that whole campaign (e.g. config/campaign/article.yaml,
@@ -42,9 +44,9 @@ def cpu_name() -> str:
     return platform.processor() or "unknown"
 
 
-def scalar_rate(repeats: int) -> float:
+def scalar_rate(scenario: str, repeats: int) -> float:
     v, c = config.load("vehicle", "default"), config.load("controller", "tuned")
-    s = dataclasses.replace(config.load("scenario", "gust"), duration_s=10.0)
+    s = dataclasses.replace(config.load("scenario", scenario), duration_s=10.0)
     best = 0.0
     for _ in range(repeats):
         r = simulate(v, c, s)
@@ -52,9 +54,9 @@ def scalar_rate(repeats: int) -> float:
     return best
 
 
-def batch_rate(n: int, repeats: int) -> float:
+def batch_rate(scenario: str, n: int, repeats: int) -> float:
     v, c = config.load("vehicle", "default"), config.load("controller", "tuned")
-    s = dataclasses.replace(config.load("scenario", "gust"), duration_s=SIM_S[n])
+    s = dataclasses.replace(config.load("scenario", scenario), duration_s=SIM_S[n])
     flights = [Flight(v, c, dataclasses.replace(s, seed=i)) for i in range(n)]
     best = 0.0
     for _ in range(repeats):
@@ -98,6 +100,11 @@ def campaign_time(path: str) -> dict:
                 "vehicle_steps": stats["vehicle_steps"]}
 
 
+def _jit() -> bool:
+    from sitl_plant.batch import BatchPlant
+    return BatchPlant([config.load("vehicle", "default")]).jit
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", required=True, metavar="FILE")
@@ -105,16 +112,18 @@ def main() -> None:
     ap.add_argument("--dask", action="store_true", help="also time 1 against 2 Dask workers")
     ap.add_argument("--campaign", default=None, metavar="FILE.yaml", help="also time this campaign")
     args = ap.parse_args()
-    data: dict = {"cpu": cpu_name(), "cores": os.cpu_count(), "scenario": "gust", "controller": "tuned",
-                  "physics_hz": 1000, "control_hz": 250}
-    data["scalar_steps_per_s"] = scalar_rate(args.repeats)
-    print(f"scalar engine: {data['scalar_steps_per_s']:,.0f} vehicle-steps/s", flush=True)
-    data["batch_steps_per_s"] = {}
-    for n in SIZES:
-        r = batch_rate(n, args.repeats)
-        data["batch_steps_per_s"][str(n)] = r
-        print(f"batch engine N = {n:>5}: {r:,.0f} vehicle-steps/s "
-              f"({r / data['scalar_steps_per_s']:.1f}× scalar)", flush=True)
+    data: dict = {"cpu": cpu_name(), "cores": os.cpu_count(), "scenario": "paper", "controller": "tuned",
+                  "physics_hz": 1000, "control_hz": 250, "jit": _jit()}
+    for scen in ("paper", "gust"):
+        d = data if scen == "paper" else data.setdefault("gust", {})
+        d["scalar_steps_per_s"] = scalar_rate(scen, args.repeats)
+        print(f"{scen}: scalar engine: {d['scalar_steps_per_s']:,.0f} vehicle-steps/s", flush=True)
+        d["batch_steps_per_s"] = {}
+        for n in SIZES:
+            r = batch_rate(scen, n, args.repeats)
+            d["batch_steps_per_s"][str(n)] = r
+            print(f"{scen}: batch engine N = {n:>5}: {r:,.0f} vehicle-steps/s "
+                  f"({r / d['scalar_steps_per_s']:.1f}× scalar)", flush=True)
     if args.dask:
         data["dask_wall_s"] = dask_ratio()
         d = data["dask_wall_s"]
