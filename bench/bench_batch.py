@@ -10,7 +10,7 @@
    turbulence and sensor noise, whose seeded normal draws cost the same per vehicle as in
    the scalar engine: key "gust"). Written to FILE as {"scalar_steps_per_s": …,
    "batch_steps_per_s": {"1": …, …}, "gust": {…}, "cpu": …}.
-2. ``--dask``: one campaign (40 draws of 10 s `gust`, 8 chunks) on a LocalCluster with 1
+2. ``--dask``: one campaign (64 draws of 20 s `gust`, 16 chunks) on a LocalCluster with 1
    worker and then with 2: wall times and their ratio.
 3. ``--campaign FILE``: the wall time of that whole campaign (e.g. config/campaign/article.yaml,
    10 002 runs of 30 s `gust`), report included, into a temporary folder.
@@ -31,7 +31,7 @@ from gvac.apps.batch_sim import Flight, simulate_batch
 from gvac.apps.sim import simulate
 
 SIZES = (1, 100, 1000, 10000)
-SIM_S = {1: 4.0, 100: 2.0, 1000: 0.5, 10000: 0.12}     # simulated seconds per measurement
+SIM_S = {1: 4.0, 100: 2.0, 1000: 1.0, 10000: 0.3}     # simulated seconds per measurement
 
 
 def cpu_name() -> str:
@@ -66,10 +66,10 @@ def batch_rate(scenario: str, n: int, repeats: int) -> float:
 
 
 DASK_CAMPAIGN = """seed: 3
-draws: 40
-chunk_size: 5
+draws: 64
+chunk_size: 4
 scenario: gust
-duration_s: 10.5
+duration_s: 20.0
 controllers: [tuned]
 dispersions:
   mass_scale: {dist: uniform, low: 0.9, high: 1.1}
@@ -127,7 +127,7 @@ def main() -> None:
     if args.dask:
         data["dask_wall_s"] = dask_ratio()
         d = data["dask_wall_s"]
-        print(f"Dask campaign (40 draws × 10.5 s, 8 chunks): 1 worker {d['1']:.1f} s, 2 workers "
+        print(f"Dask campaign (64 draws × 20 s, 16 chunks): 1 worker {d['1']:.1f} s, 2 workers "
               f"{d['2']:.1f} s, ratio {d['ratio_1_over_2']:.2f}×", flush=True)
     if args.campaign:
         data["campaign"] = campaign_time(args.campaign)

@@ -167,7 +167,7 @@ def write_report(table, camp: Campaign, out: Path) -> dict:
     if params:
         lines += ["| parameter | controller | " + " | ".join(f"ρ {ch}" for ch in CHANNELS) + " |",
                   "|---|---|" + "---|" * len(CHANNELS)]
-        fig, axes = plt.subplots(len(params), 4, figsize=(14, 2.4 * len(params)), squeeze=False)
+        fig, axes = plt.subplots(len(params), 4, figsize=(12, 1.9 * len(params)), squeeze=False)
         for r, p in enumerate(params):
             pv = np.array([np.nan if x is None else x for x in cols[p]], dtype=float)
             for c in labels:
@@ -176,7 +176,7 @@ def write_report(table, camp: Campaign, out: Path) -> dict:
                 for j, ch in enumerate(CHANNELS):
                     v = np.array([np.nan if x is None else x for x in cols[f"rmse_{ch}"]], dtype=float)
                     rho.append(spearman(pv[m], v[m]))
-                    axes[r][j].scatter(pv[m], v[m], s=4, label=c)
+                    axes[r][j].scatter(pv[m], v[m], s=2, label=c, rasterized=True)
                     axes[r][j].set_yscale("log")
                     axes[r][j].set_xlabel(p)
                     axes[r][j].set_ylabel(f"RMSE {ch}")
@@ -185,7 +185,7 @@ def write_report(table, camp: Campaign, out: Path) -> dict:
                     lines.append(f"| {p} | {c} | " + " | ".join(_f(x, "+.2f") for x in rho) + " |")
         axes[0][0].legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(out / "sensitivity.png", dpi=90)
+        fig.savefig(out / "sensitivity.png", dpi=55)
         plt.close(fig)
         lines += ["", "![sensitivity](sensitivity.png)", ""]
     else:
