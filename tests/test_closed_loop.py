@@ -40,7 +40,8 @@ def test_metrics_have_the_documented_shape(paper_tuned):
     assert m["settle_after_s"] == 10 and m["sim_time_s"] == 30.0
     assert set(m["channels"]) == set(CHANNELS)
     for c in CHANNELS:
-        assert set(m["channels"][c]) == {"rmse", "max_abs_after_settle", "rmse_middle_third", "rmse_last_third"}
+        assert set(m["channels"][c]) == {"rmse", "max_abs_after_settle", "rmse_after_settle",
+                                         "rmse_middle_third", "rmse_last_third"}
     assert set(m["control"]) == {"thrust_max_N", "torque_max_Nm", "saturated_fraction"}
     assert 0.0 <= m["control"]["saturated_fraction"] < 0.05
     assert m["control"]["thrust_max_N"] <= 32.0 + 1e-9
