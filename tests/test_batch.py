@@ -31,6 +31,15 @@ def test_gust_every_gain_type_in_a_dispersed_batch_equals_the_scalar_engine(vehi
 
 
 @pytest.mark.slow
+def test_the_numpy_paths_equal_the_scalar_engine_too(vehicle, monkeypatch):
+    """Where numba is installed the law and the RK4 step run compiled; here both in numpy."""
+    monkeypatch.setenv("GVAC_BATCH_JIT", "0")
+    scen = dataclasses.replace(config.load("scenario", "gust"), duration_s=13.0)
+    res, record = check_batch_equals_scalar(vehicle, scen, GVAC_PRESETS)
+    assert not res.metrics["diverged"][record].any()
+
+
+@pytest.mark.slow
 def test_paper_scenario_and_the_article_law_equal_the_scalar_engine_with_libm_numpy():
     """The article's law (δ → 0, no limits) chatters, and its loop amplifies any ulp: with
     numpy on libm's functions and the batch in exact mode, the logs are the scalar ones to

@@ -11,10 +11,12 @@ here the same way; tests/test_batch.py compares the two on whole flights.
 from __future__ import annotations
 
 import math
+import os
 from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from .batch_jit import CHP, gvac_kernel
 from .controller import Reference
 from .filter import CommandFilter
 from .params import GAIN_TYPES, ControllerParams, GainParams, VehicleModel
@@ -159,7 +161,7 @@ class BatchGvac:
     agree to ~1e-12 except where a chattering loop amplifies single ulps."""
 
     def __init__(self, params: Sequence[ControllerParams], models: Sequence[VehicleModel],
-                 exact: bool = False):
+                 exact: bool = False, jit: bool | None = None):
         params, models = list(params), list(models)
         if len(params) != len(models):
             raise ValueError("one VehicleModel per controller")
@@ -203,12 +205,33 @@ class BatchGvac:
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
         self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
         self.nominal_dt_s, self.dt_max_s = p0.nominal_dt_s, p0.dt_max_s
+        if jit is None:                  # exact mode is the numpy path (its libm test)
+            jit = gvac_kernel is not None and not exact and os.environ.get("GVAC_BATCH_JIT", "1") != "0"
+        self.jit = bool(jit)
+        if self.jit:
+            self._pack(chans)
         self.reset()
+
+    def _pack(self, chans) -> None:
+        """The parameters as the compiled step takes them, vehicle-major (``batch_jit``)."""
+        gs = (self.g_v1, self.g_zeta1, self.g_v2, self.g_zeta2)
+        gains = np.stack([np.stack([g.type.astype(float), g.k0, g.p1, g.p2, g.gmax, g.log_lam, g.lam, g.Pi])
+                          for g in gs])                                   # (4 gains, 8, 4 ch, N)
+        self._gains = np.ascontiguousarray(gains.transpose(3, 2, 0, 1))
+        self._fz_c = np.ascontiguousarray(np.stack(self.fuzzy.centers).transpose(2, 1, 0))
+        self._fz_n = np.ascontiguousarray(np.array([[len(c.fuzzy.centers) for c in row] for row in chans],
+                                                   dtype=np.int64).T)
+        cols = {"inv_w2": self.fuzzy.inv_w2, "sat_comp": self.sat_comp.astype(float)}
+        self._chp = np.ascontiguousarray(np.stack([cols.get(k, getattr(self, k, None)) for k in CHP], axis=-1)
+                                         .transpose(1, 0, 2))             # (N, 4, 13)
+        self._vpar = np.ascontiguousarray(np.vstack((self.cos_min, self.mass, self.inv_j)).T)
+        self._mats_t: dict = {}
 
     def reset(self) -> None:
         z = np.zeros((4, self.n))
         self.q1, self.q2 = z.copy(), z.copy()
         self.zeta1, self.zeta2, self.theta_hat, self.eps_hat = z.copy(), z.copy(), z.copy(), z.copy()
+        self._state = np.zeros((self.n, 4, 6))      # the compiled step's q1, q2, ζ1, ζ2, Θ̂, ε̂
         self.clock = StepClock(self.nominal_dt_s, self.dt_max_s)
 
     def _matrices(self, dt: float):
@@ -231,6 +254,8 @@ class BatchGvac:
         for beta, idx in self._beta_groups:         # math.exp, as delta_schedule
             decay[idx] = math.exp(-beta * t)
         delta = np.maximum(self.delta0 * decay, self.delta_min)
+        if self.jit:
+            return self._update_jit(t, dt, delta, p, v, q, w, ref, rates_out)
         roll, pitch, yaw = quat_to_euler(q)
         sphi, cphi = np.sin(roll), np.cos(roll)
         cth = np.cos(pitch)
@@ -249,6 +274,34 @@ class BatchGvac:
         if rates_out:
             a = np.minimum(np.maximum(st.alpha[1:], -self.alpha_limit[1:]), self.alpha_limit[1:])
             sth = np.sin(pitch)
+            rates = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
+                              -sphi * a[1] + cphi * cth * a[2]))
+        return BatchCommand(st.u_sat[0], st.u_sat[1:], rates), st
+
+    def _update_jit(self, t, dt, delta, p, v, q, w, ref, rates_out):
+        e, ed = ref.euler_rad, ref.euler_rate_radps
+        xd = np.array([ref.altitude_m, e[0], e[1], e[2]])
+        xd_dot = np.array([ref.altitude_rate_mps, ed[0], ed[1], ed[2]])
+        key = round(dt, 9) if dt > 0.0 else None
+        mats = self._mats_t.get(key)
+        if mats is None:
+            mats = (np.zeros((self.n, 4, 6)) if key is None else
+                    np.ascontiguousarray(np.stack(self._matrices(dt)).transpose(2, 1, 0)))
+            self._mats_t = {key: mats, **({} if len(self._mats_t) > 64 else self._mats_t)}
+        out = np.empty((self.n, 4, 9))
+        euler = np.empty((self.n, 2))
+        c = np.ascontiguousarray
+        gvac_kernel(dt, c(q.T), c(w.T), c(p[2]), c(v[2]), xd, xd_dot, delta, self._gains, self._fz_c,
+                    self._fz_n, self._chp, self._vpar, mats, self._state, out, euler)
+        o = out.transpose(2, 1, 0)                     # (9, 4, N)
+        self.theta_hat, self.eps_hat = self._state[:, :, 4].T.copy(), self._state[:, :, 5].T.copy()
+        st = BatchStatus(t, delta, o[0], o[1], o[2], o[3], o[4], o[5], self.theta_hat, self.eps_hat,
+                         o[6], o[7], o[8] != 0.0)
+        rates = None
+        if rates_out:
+            roll, pitch = euler.T
+            sphi, cphi, sth, cth = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
+            a = np.minimum(np.maximum(st.alpha[1:], -self.alpha_limit[1:]), self.alpha_limit[1:])
             rates = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
                               -sphi * a[1] + cphi * cth * a[2]))
         return BatchCommand(st.u_sat[0], st.u_sat[1:], rates), st
