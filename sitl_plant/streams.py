@@ -34,6 +34,7 @@ STATE_MSGS = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0, mavlink.MAVLINK_MSG
 REQUESTABLE = STREAMABLE | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HEARTBEAT,
                             mavlink.MAVLINK_MSG_ID_STATUSTEXT}
 SAMPLE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION   # the lockstep sample
+MAX_SAMPLE_HZ = 1000.0     # samples are stamped in ms (time_boot_ms): faster ones would collide
 NEVER = 1 << 62
 
 
@@ -59,8 +60,12 @@ class StreamSchedule:
             self.next_due.pop(msg_id, None)
             self.earliest = min(self.next_due.values(), default=NEVER)
             return
-        self.intervals[msg_id] = max(1, int(round(self.phys_hz / hz)))
-        self.next_due[msg_id] = now_step
+        n = max(1, int(round(self.phys_hz / hz)))
+        self.intervals[msg_id] = n
+        # on the grid of multiples of the interval, not from whenever the request came: two
+        # streams of one rate then sample the same instants (a position and an attitude of the
+        # same instant, whatever order their SET_MESSAGE_INTERVALs arrived in), as gvac sim does
+        self.next_due[msg_id] = -(-now_step // n) * n
         self.earliest = min(self.next_due.values())
 
     def take_due(self, step: int) -> list[int]:
