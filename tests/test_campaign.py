@@ -197,3 +197,16 @@ def test_bootstrap_interval_and_ranks():
     assert list(rankdata(np.array([3.0, 1.0, 3.0, 2.0]))) == [2.5, 0.0, 2.5, 1.0]
     y = np.linspace(0, 1, 50)
     assert spearman(y, y ** 3) == pytest.approx(1.0) and spearman(y, -y) == pytest.approx(-1.0)
+
+
+def test_a_running_cluster_by_its_address_gives_the_same_rows(one_worker, tmp_path):
+    """--scheduler ADDRESS: the client connects to a cluster it did not start, and leaves it up."""
+    from dask.distributed import Client, LocalCluster
+    tmp, _ = one_worker
+    path = write_campaign(tmp_path, "d.yaml", chunk=6)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        stats = run_campaign(path, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False,
+                             report=False)
+        with Client(cluster.scheduler_address) as c:          # still up, its worker still there
+            assert len(c.scheduler_info()["workers"]) == 1
+    assert stats["ran"] == 2 and rows(tmp_path / "out") == rows(tmp / "out")
