@@ -51,9 +51,10 @@ def test_paper_scenario_and_the_article_law_equal_the_scalar_engine_with_libm_nu
 
 
 @pytest.mark.slow
-def test_pid_and_latency_in_a_dispersed_batch_equal_the_scalar_engine(vehicle):
+def test_pid_geometric_and_latency_in_a_dispersed_batch_equal_the_scalar_engine(vehicle):
     scen = dataclasses.replace(config.load("scenario", "gust"), duration_s=10.0)
     check_batch_equals_scalar(vehicle, scen, ("pid",), record_latency=0.008)
+    check_batch_equals_scalar(vehicle, scen, ("geometric",))
     check_batch_equals_scalar(vehicle, scen, ("tuned",), record_latency=0.008)
 
 

@@ -138,7 +138,7 @@ def test_a_killed_campaign_resumes_to_the_same_rows_and_refuses_a_changed_file(o
     ("mass_scale: {dist: normal, mean: 1.0, std: 10.0, low: 0.9, high: 1.1}",
      "mass_scale: {dist: normal, mean: 1.0, low: 0.9, high: 1.1}"),
     ("gust_scale: {dist: uniform, low: 0.5, high: 1.5}", "gust_scale: {dist: uniform, low: 1.5, high: 0.5}"),
-    ("noise_scale:", "noise_skale:"), ("controllers: [tuned, static]", "controllers: [tuned, geometric]"), ("latency_steps: {dist: integers, low: 0, high: 2}",
+    ("noise_scale:", "noise_skale:"), ("latency_steps: {dist: integers, low: 0, high: 2}",
                                        "latency_steps: {dist: uniform, low: 0, high: 2}"),
 ])
 def test_a_bad_campaign_file_is_refused_naming_the_key(tmp_path, capsys, edit, key):
@@ -150,7 +150,6 @@ def test_a_bad_campaign_file_is_refused_naming_the_key(tmp_path, capsys, edit, k
              "mass_scale: {dist: normal, mean: 1.0, low: 0.9, high: 1.1}": "dispersions.mass_scale.std",
              "gust_scale: {dist: uniform, low: 1.5, high: 0.5}": "dispersions.gust_scale.high",
              "noise_skale:": "dispersions.noise_skale",
-             "controllers: [tuned, geometric]": "controllers[1]",
              "latency_steps: {dist: uniform, low: 0, high: 2}": "dispersions.latency_steps.dist"}[key]
     assert f"bad.yaml: {named}" in err and not (tmp_path / "o").exists()
 

@@ -21,9 +21,10 @@ from flight_common.vehicle import VehicleParams
 from sitl_plant.batch import BatchPlant
 
 from ..law.batch import BatchCommand, BatchGvac, BatchStatus, quat_to_euler, wrap_pi
+from ..law.batch_geometric import BatchGeometric
 from ..law.batch_pid import BatchPid
 from ..law.batch_predictor import BatchDelayPredictor
-from ..law.baselines import PidParams
+from ..law.baselines import GeometricParams, PidParams
 from ..law.controller import CHANNELS
 from ..law.params import ControllerParams, vehicle_model
 from ..law.predictor import delay_setting
@@ -38,7 +39,7 @@ class Flight:
     """One flight of a batch: ``vehicle`` is what the controller is told; the plant flies
     ``true_vehicle`` (default: ``vehicle`` scaled by the scenario's mismatch, as ``make_plant``)."""
     vehicle: VehicleParams
-    controller: ControllerParams | PidParams
+    controller: ControllerParams | PidParams | GeometricParams
     scenario: ScenarioParams
     true_vehicle: VehicleParams | None = None
 
@@ -95,6 +96,8 @@ def make_controller_batch(flights: Sequence[Flight], exact: bool = False):
         return BatchGvac(params, models, exact=exact)
     if kind is PidParams:
         return BatchPid(params, models)
+    if kind is GeometricParams:
+        return BatchGeometric(params, models)
     raise ValueError(f"no batch version of the {kind.__name__} controller")
 
 

@@ -57,7 +57,6 @@ MINIMUM = {"mass_scale": (0.0, True), "inertia_scale": (0.0, True), "motor_time_
            "noise_scale": (0.0, False), "latency_steps": (0, False)}    # (least value, excluded?)
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std", "low", "high"),
                  "loguniform": ("low", "high"), "integers": ("low", "high"), "choice": ("values",)}
-BATCH_KINDS = ("ControllerParams", "PidParams")      # what batch_sim flies
 TOP_KEYS = ("seed", "draws", "chunk_size", "scenario", "vehicle", "duration_s", "controllers",
             "sweeps", "dispersions", "claim")
 
@@ -212,10 +211,6 @@ def load_campaign(path: str | Path) -> Campaign:
     if len(set(ctrls)) != len(ctrls):
         _fail(src, "controllers", "a controller is named twice")
     controllers = {c: (controller_variant(c, {}, src, f"controllers[{i}]"), ()) for i, c in enumerate(ctrls)}
-    for i, (c, (params, _)) in enumerate(controllers.items()):
-        if type(params).__name__ not in BATCH_KINDS:
-            _fail(src, f"controllers[{i}]", f"{c!r} is a {type(params).__name__}: the batch engine flies "
-                  f"gvac and pid controllers only")
     for i, sw in enumerate(data.get("sweeps") or []):
         key = f"sweeps[{i}]"
         if not isinstance(sw, dict):
