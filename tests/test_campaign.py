@@ -154,6 +154,17 @@ def test_a_bad_campaign_file_is_refused_naming_the_key(tmp_path, capsys, edit, k
     assert f"bad.yaml: {named}" in err and not (tmp_path / "o").exists()
 
 
+def test_bad_command_lines_are_refused(tmp_path, capsys):
+    path = write_campaign(tmp_path, "ok.yaml")
+    assert cli.main(["campaign", str(path), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+    assert cli.main(["campaign", str(path), "--out", str(tmp_path / "o"), "--workers", "2",
+                     "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert "--workers: must be ≥ 1" in err and "--workers: sizes the local cluster" in err
+    assert cli.main(["campaign", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such campaign file" in capsys.readouterr().err
+
+
 def test_grid_and_random_sweeps_over_controller_parameters(tmp_path):
     path = write_campaign(tmp_path, "s.yaml")
     path.write_text(path.read_text() + "sweeps:\n"

@@ -195,6 +195,9 @@ def cmd_campaign(args) -> int:
                           f"(pip install 'gvac[campaign]'): {e}") from None
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"command line: --workers: must be ≥ 1, got {args.workers}")
+    if args.workers is not None and args.scheduler:
+        raise ConfigError("command line: --workers: sizes the local cluster; a running cluster "
+                          "(--scheduler) keeps the workers it has")
     stats = run_campaign(args.file, args.out, scheduler=args.scheduler, workers=args.workers,
                          progress=not args.no_progress)
     print(f"{stats['rows']} runs in {stats['chunks']} chunks ({stats['ran']} flown now, "
