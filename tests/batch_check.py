@@ -2,7 +2,7 @@
 scalar engine (``sim.simulate``). Imported by test_batch.py; also run as a script there,
 in a process whose numpy takes libm's transcendental functions:
 
-    NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL AVX512_SPR" python tests/batch_check.py SCENARIO CTRL…
+    NPY_DISABLE_CPU_FEATURES="<every dispatched feature>" python tests/batch_check.py SCENARIO CTRL…
 """
 import dataclasses
 import sys

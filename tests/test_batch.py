@@ -18,9 +18,22 @@ from sitl_plant.batch_env import plant_streams
 from sitl_plant.mixer import Mixer
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-# numpy's own SIMD exp, arctan2, tanh, … differ from libm's (which the scalar engine's math
-# module calls) by an ulp now and then; without these CPU features numpy calls libm
-LIBM_NUMPY = {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"}
+
+
+def libm_numpy_env() -> dict:
+    """numpy's own SIMD exp, arctan2, tanh, … differ from libm's (which the scalar engine's
+    math module calls) by an ulp now and then; with every dispatched CPU feature of this
+    machine disabled, numpy runs its baseline loops, which call libm (checked below)."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    return {"NPY_DISABLE_CPU_FEATURES": " ".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f))}
+
+
+LIBM_CHECK = ("import math, numpy as np; x = np.linspace(-3, 3, 20001); "
+              "ok = all(np.array_equal(f(x), np.array([g(v) for v in x.tolist()])) for f, g in "
+              "((np.exp, math.exp), (np.tanh, math.tanh), (np.expm1, math.expm1), (np.sin, math.sin))); "
+              "y = np.abs(x); ok &= np.array_equal(np.log1p(y), np.array([math.log1p(v) for v in y.tolist()])); "
+              "ok &= np.array_equal(np.arctan2(x, 1.5), np.array([math.atan2(v, 1.5) for v in x.tolist()])); "
+              "print('libm' if ok else 'simd')")
 
 
 @pytest.mark.slow
@@ -44,9 +57,12 @@ def test_paper_scenario_and_the_article_law_equal_the_scalar_engine_with_libm_nu
     """The article's law (δ → 0, no limits) chatters, and its loop amplifies any ulp: with
     numpy on libm's functions and the batch in exact mode, the logs are the scalar ones to
     the last bit, on the `paper` scenario (tuned and paper) and on `gust` (paper)."""
+    env = {**os.environ, **libm_numpy_env()}
+    r = subprocess.run([sys.executable, "-c", LIBM_CHECK], env=env, capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == "libm", r.stdout + r.stderr
     for args in (["paper", "tuned", "paper"], ["gust", "paper"]):
         r = subprocess.run([sys.executable, os.path.join(HERE, "batch_check.py"), *args],
-                           env={**os.environ, **LIBM_NUMPY}, capture_output=True, text=True, timeout=600)
+                           env=env, capture_output=True, text=True, timeout=600)
         assert r.returncode == 0 and "batch = scalar, bitwise" in r.stdout, r.stdout + r.stderr[-3000:]
 
 
