@@ -41,7 +41,7 @@ from ..law.registry import AnyControllerParams, make_controller
 from .guard import SetpointGuard
 from .inbox import Inbox
 from .linkdelay import LinkDelay
-from .metrics import compute_metrics, log_row
+from .metrics import RowLog, compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
 from .takeover import EXIT_REFUSED, Found, JoinedReference, decide
 
@@ -50,6 +50,7 @@ WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COM
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
                     mavlink.MAVLINK_MSG_ID_TIMESYNC, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET})
+STATE_KINDS = ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
 MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
@@ -78,6 +79,7 @@ class OffboardOptions:
     land_timeout_s: float = 30.0           # telemetry time to wait for the disarm
     signing_key: bytes | None = None
     tlog: Path | None = None
+    log_csv: Path | None = None            # the log, streamed here row by row (None: in memory)
     source_system: int = 255
     source_component: int = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
     spin_s: float = 0.0                    # busy-wait for telemetry before sleeping (lockstep)
@@ -125,7 +127,7 @@ class OffboardNode:
         self.found = Found()
         self.bridge = (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))   # what is sent before the law
         self.assembler = StateAssembler()
-        self.rows: list[list[float]] = []
+        self.rows = RowLog(options.log_csv)
         self.last_setpoint = None
         self.last_text = ""
         self.armed_seen = False
@@ -241,12 +243,15 @@ class OffboardNode:
                                         f"{self.opt.command_deadline_s:g} s ({cmd.tries} tries)")
                 self.send_command(cmd)
             msg = self._recv(0.05)
-            # stale: no new state for the timeout, whatever else still arrives (heartbeats)
-            if self.telemetry.lost():
-                raise OffboardError(
-                    f"telemetry stale for {self.telemetry.silence_s():.2f} s (last stamp "
-                    f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
-                    "autopilot's failsafe takes over", code=3)
+            # stale: no new state for the timeout, whatever else still arrives (heartbeats);
+            # judged only when nothing is waiting, so that a process that was not scheduled
+            # for a while reads its backlog of fresh telemetry before it judges
+            if msg is None or (msg.get_type() not in STATE_KINDS and not self.inbox.backlog()):
+                if self.telemetry.lost():
+                    raise OffboardError(
+                        f"telemetry stale for {self.telemetry.silence_s():.2f} s (last stamp "
+                        f"{self.assembler.last_stamp_ms / 1000:.3f} s): stopped commanding; the "
+                        "autopilot's failsafe takes over", code=3)
             if msg is None:
                 continue
             kind = msg.get_type()
@@ -353,7 +358,7 @@ class OffboardNode:
                 elif phase == "landing" and t_land is not None and state.time_s - t_land > self.opt.land_timeout_s:
                     raise OffboardError(f"not disarmed {self.opt.land_timeout_s:.0f} s after NAV_LAND")
         self.say("[offboard] landed and disarmed")
-        log = np.asarray(self.rows, dtype=float)
+        log = self.rows.array()
         metrics = compute_metrics(log, duration_s=scen.duration_s, settle_after_s=scen.settle_after_s)
         return OffboardResult(log, {"sim_time_s": scen.duration_s, "wall_time_s": wall, "rx": dict(self.rx),
                                     "tx": dict(self.guard.counts),
@@ -363,6 +368,7 @@ class OffboardNode:
 
     def close(self) -> None:
         self.inbox.close()
+        self.rows.close()
         try:
             self.conn.close()
         except OSError:
