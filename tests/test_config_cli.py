@@ -31,6 +31,9 @@ def test_every_preset_loads(kind):
     ("controller", {"roll": {"gain": {"type": "VII"}}}, r"roll\.gain_v1: type must be one of"),
     ("controller", {"defaults": {"l1": -0.1}}, r"altitude\.l1: must be > 0.0"),
     ("controller", {"yaw": {"saturation_compensation": "yes"}}, r"yaw\.saturation_compensation: expected true or false"),
+    ("controller", {"feedforward": "lqr"}, r"bad\.yaml: top level: feedforward must be one of none, rigid_body, got 'lqr'"),
+    ("controller", {"yaw": {"vehicle_cut": "maybe"}}, r"bad\.yaml: yaw: vehicle_cut must be one of .*got 'maybe'"),
+    ("controller", {"nominal_dt_s": 0.004}, r"bad\.yaml: nominal_dt_s: unknown key"),
     ("controller", {"delay_compensation": "soon"}, r"delay_compensation: expected a number or one of auto, off, got 'soon'"),
     ("controller", {"delay_compensation": -0.01}, r"delay_compensation: must be >= 0.0 s"),
     ("controller", {"kind": "pid", "delay_compensation": 2.0}, r"delay_compensation: must be <= 1.0 s"),
@@ -72,6 +75,7 @@ def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_cli_sim_writes_metrics_log_and_plot(tmp_path):
     scen = tmp_path / "short.yaml"
     scen.write_text("duration_s: 3.0\nsettle_after_s: 2.0\n")
@@ -137,6 +141,7 @@ def test_a_users_preset_may_shadow_and_extend_the_shipped_one_of_the_same_name(t
         config.load("scenario", tmp_path / "scenario" / "loop.yaml")
 
 
+@pytest.mark.slow
 def test_config_dir_on_the_command_line_from_another_directory(tmp_path):
     (tmp_path / "mine" / "scenario").mkdir(parents=True)
     (tmp_path / "mine" / "scenario" / "short.yaml").write_text("duration_s: 1.0\nsettle_after_s: 0.5\n")

@@ -167,3 +167,47 @@ def test_a_constant_force_accelerates_the_plant_as_f_over_m():
         p.step()
     assert p.x[3] == pytest.approx(0.9 / V.mass_kg * 1.0, rel=1e-9)          # v = F t / m
     assert p.x[0] == pytest.approx(0.5 * 0.9 / V.mass_kg * 1.0 ** 2, rel=1e-9)
+
+
+def _imu(plant):
+    """HIGHRES_IMU's accelerations as the SITL encodes them [m/s², FRD]."""
+    from mavlink_bridge.link import codec, mavlink2
+    from sitl_plant.streams import Telemetry
+    tel = Telemetry(plant, None, None, (47.0, 8.0, 400.0), None)
+    (msg,) = tel.messages(codec(1, 1), mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU)
+    return msg.xacc, msg.yacc, msg.zacc
+
+
+def test_highres_imu_reads_minus_g_at_rest_on_the_ground_and_thrust_over_m_in_the_air():
+    """An accelerometer reads specific force: at rest on the ground the ground's reaction
+    holds the vehicle, so the body z reads −g (FRD, down positive), whatever the rotors do
+    below the weight; in the air, level and still, it reads −T/m: −g again at hover thrust,
+    and 0 in free fall (rotors at their minimum, 0 N)."""
+    p = Plant(V)
+    p.command_wrench(0.5 * V.mass_kg * V.gravity_mps2, ZERO)
+    for _ in range(200):
+        p.step()
+    assert p.landed
+    assert _imu(p) == pytest.approx((0.0, 0.0, -V.gravity_mps2), abs=1e-9)
+    air = Plant(V)
+    air.x[2] = -5.0
+    air.landed = False
+    assert V.motor_thrust_min_n == 0.0 and _imu(air) == pytest.approx(ZERO, abs=1e-9)
+    air.motors = [V.mass_kg * V.gravity_mps2 / 4.0] * 4       # motors at hover thrust
+    air.command_wrench(V.mass_kg * V.gravity_mps2, ZERO)
+    assert _imu(air) == pytest.approx((0.0, 0.0, -V.gravity_mps2), abs=1e-9)
+
+
+def test_the_known_mixer_of_the_vehicle_file_rebuilds_the_plants_wrench():
+    """flight_common.vehicle.rotor_wrench (what the offboard process uses, from the vehicle
+    file) equals the plant's own (sitl_plant.dynamics), and after a saturating mix it shows
+    the cut: yaw given up first."""
+    from flight_common.vehicle import rotor_wrench as known
+    rotors = (3.1, 7.9, 0.4, 5.5)
+    T, tq = known(V, rotors)
+    assert (T, *tq) == pytest.approx(rotor_wrench(C, rotors), abs=1e-12)
+    p = Plant(V)
+    out = p.mix(31.0, (0.2, -0.1, 0.25))
+    T, tq = known(V, out.rotor_thrust_n)
+    assert out.mixer_saturated and tq[2] < 0.25 - 1e-3
+    assert (T, *tq) == pytest.approx((out.thrust_n, *out.torque_frd_nm), abs=1e-12)

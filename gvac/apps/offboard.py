@@ -11,7 +11,8 @@ p < 1e-13).
 
 The link's delay is measured (TIMESYNC, ``mavlink_bridge.timesync``) and, with
 ``delay_compensation: auto``, the law acts on the state predicted to the time its setpoint
-takes effect (``gvac.law.predictor``).
+takes effect (``gvac.law.predictor``). On the torque path GVAC is also told what the vehicle
+delivered of its last setpoint, rebuilt from the motor outputs (``gvac.apps.vehicle_report``).
 
 Time for the law and the scenario comes only from the telemetry stamps. The wall clock is
 used for link supervision alone: ACK timeouts, and stale telemetry, on which the process
@@ -35,6 +36,7 @@ from flight_common import frames
 from flight_common.types import RateSetpoint, TorqueSetpoint, VehicleState
 from flight_common.vehicle import VehicleParams
 
+from ..law.controller import QuadrotorController
 from ..law.params import vehicle_model
 from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
@@ -44,12 +46,13 @@ from .linkdelay import LinkDelay
 from .metrics import RowLog, compute_metrics, log_row
 from .scenario import ScenarioParams, reference_at
 from .takeover import EXIT_REFUSED, Found, JoinedReference, decide
+from .vehicle_report import VehicleReport
 
 # what this process reads; other telemetry is logged, not decoded
 WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
                     mavlink.MAVLINK_MSG_ID_TIMESYNC, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET})
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS})
 STATE_KINDS = ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
 MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
@@ -92,13 +95,15 @@ class OffboardResult:
 
 
 class _Command:
-    """One COMMAND_LONG in flight: resend on timeout, fail after the retries."""
+    """One COMMAND_LONG in flight: resend on timeout, fail after the retries (an ``optional``
+    one is given up instead, and ``on_refused`` says so)."""
 
-    def __init__(self, command: int, params, name: str):
+    def __init__(self, command: int, params, name: str, on_refused=None):
         self.command, self.params, self.name = command, list(params) + [0.0] * (7 - len(params)), name
         self.sent_at = -math.inf
         self.first_sent_at = math.inf
         self.tries = 0
+        self.on_refused = on_refused
 
 
 class OffboardNode:
@@ -117,6 +122,9 @@ class OffboardNode:
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
         # before any socket: this also rejects an unknown output
         self.ctrl = make_controller(controller, model, options.output)
+        # what the vehicle delivered of the last setpoint (torque path, GVAC)
+        self.report = VehicleReport(vehicle, options.output == "torque"
+                                    and isinstance(self.ctrl, QuadrotorController), log)
         self.say = log
         self.conn = connect(options.connect, source_system=options.source_system,
                             source_component=options.source_component, signing_key=options.signing_key)
@@ -207,6 +215,13 @@ class OffboardNode:
             msg = encode_rate_setpoint(self.conn.mav, sp, self.limits, self.target)
         self.conn.mav.send(msg)
         self.last_setpoint = msg
+        self.report.sent(t_stamp)
+
+    def _update(self, state, ref):
+        """The law's step; GVAC is told what the vehicle delivered of its last command."""
+        if self.report.enabled:
+            return self.ctrl.update(state, ref, self.report.delivered)
+        return self.ctrl.update(state, ref)
 
     # ---------------------------------------------------------------- the flight
     def run(self) -> OffboardResult:
@@ -220,6 +235,10 @@ class OffboardNode:
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, period_us], "stream LOCAL_POSITION_NED"),
             _Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, period_us], "stream ATTITUDE_QUATERNION"),
         ]
+        if self.report.enabled:
+            pending.append(_Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                       [mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, period_us],
+                                       "stream ACTUATOR_OUTPUT_STATUS", self.report.refused))
         phase = "streams"
         ref_at = (lambda t: reference_at(self.scenario.reference, t))
         prestream_from = None
@@ -239,6 +258,10 @@ class OffboardNode:
             now = time.monotonic()
             if cmd is not None and now - cmd.sent_at > self.opt.ack_timeout_s:
                 if now - cmd.first_sent_at > self.opt.command_deadline_s:
+                    if cmd.on_refused is not None:
+                        cmd.on_refused(f"no COMMAND_ACK within {self.opt.command_deadline_s:g} s")
+                        cmd = None
+                        continue
                     raise OffboardError(f"{cmd.name}: no COMMAND_ACK within "
                                         f"{self.opt.command_deadline_s:g} s ({cmd.tries} tries)")
                 self.send_command(cmd)
@@ -263,6 +286,10 @@ class OffboardNode:
                     continue
                 if msg.result != mavlink.MAV_RESULT_ACCEPTED:
                     why = f" ({self.last_text})" if self.last_text else ""
+                    if cmd.on_refused is not None:
+                        cmd.on_refused(f"refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
+                        cmd = None
+                        continue
                     raise OffboardError(f"{cmd.name}: refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
                 self.say(f"[offboard] {cmd.name}: accepted")
                 done, cmd = cmd, None
@@ -292,6 +319,10 @@ class OffboardNode:
                     raise OffboardError(f"autopilot left OFFBOARD during the flight ({self.last_text})")
                 if phase == "landing" and self.armed_seen and not self.autopilot_armed:
                     break
+                continue
+            if kind == "ACTUATOR_OUTPUT_STATUS":
+                if self.report.enabled:
+                    self.report.take(msg)
                 continue
             try:
                 state = self.assembler.add(msg)
@@ -333,10 +364,10 @@ class OffboardNode:
                 shifted = VehicleState(t, state.p_ned_m, state.v_ned_mps, state.q_ned_frd,
                                        state.omega_frd_radps)
                 if self.predictor is None or horizon <= 0.0:
-                    c, status = self.ctrl.update(shifted, ref)
+                    c, status = self._update(shifted, ref)
                 else:
                     ahead = self.predictor.predict(shifted, horizon)
-                    c, status = self.ctrl.update(ahead, ref_at(min(t + horizon, scen.duration_s)))
+                    c, status = self._update(ahead, ref_at(min(t + horizon, scen.duration_s)))
                     self.predictor.record(t + horizon, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
                 self.send_setpoint(state.time_s, c.thrust_n, c.torque_frd_nm, c.rates_frd_radps)
                 self.delay.computed(arrived_ns)

@@ -8,6 +8,8 @@ from flight_common.params import param
 from flight_common.vehicle import VehicleParams
 
 GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
+FEEDFORWARDS = ("none", "rigid_body")
+VEHICLE_CUTS = ("compensate", "freeze", "ignore")
 INF = math.inf
 
 
@@ -70,9 +72,18 @@ class ChannelParams:
     saturation_compensation: bool = param(
         True, doc="feed b·(u_sat − u) into ζ̇2 (Farrell's command-filtered backstepping)")
     fuzzy: FuzzyParams = param(None, default_factory=FuzzyParams)
+    vehicle_cut: str = param("freeze", doc="what the channel does when the vehicle did not "
+                             "deliver its command: freeze (Θ̂, ε̂ not integrated), compensate "
+                             "(freeze and feed the excess into ζ̇2, as for the law's own clip) "
+                             "or ignore")
     rate_lead_s: float = param(0.0, "s", 0.0, 10.0,
                                doc="rates output: send α + rate_lead_s·ẋ_c, a lead for the "
                                    "autopilot's rate-loop lag (0: α as it is)")
+
+    def __post_init__(self):
+        if self.vehicle_cut not in VEHICLE_CUTS:
+            raise ValueError(f"vehicle_cut must be one of {', '.join(VEHICLE_CUTS)}, "
+                             f"got {self.vehicle_cut!r}")
 
 
 @dataclass(frozen=True)
@@ -93,9 +104,16 @@ class ControllerParams:
     max_tilt_rad: float = param(1.2, "rad", 0.0, 1.5, lo_open=True,
                                 doc="b_1 = cosφcosθ/m is evaluated at no more than this tilt")
     dt_max_s: float = param(0.05, "s", 0.0, lo_open=True,
-                            doc="longest step integrated at once (a longer gap is clamped)")
-    nominal_dt_s: float = param(0.004, "s", 0.0, lo_open=True, doc="step of the first update")
+                            doc="longest step integrated at once (a longer gap is clamped "
+                                "and counted)")
     delay_compensation: float | str = delay_compensation_param()
+    feedforward: str = param("none", doc="known drift of the attitude channels: none (k = 0, "
+                                         "the article's reading) or rigid_body (SPEC §1)")
+
+    def __post_init__(self):
+        if self.feedforward not in FEEDFORWARDS:
+            raise ValueError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, "
+                             f"got {self.feedforward!r}")
 
 
 @dataclass(frozen=True)
