@@ -151,6 +151,12 @@ class BatchPlant:
             self.motor_cmd = np.where(mask, out, self.motor_cmd)
             self.mixer_saturated = np.where(mask, sat, self.mixer_saturated)
 
+    def mix(self, thrust_n, torque_frd_nm) -> np.ndarray:
+        """``Plant.mix``: what the mixer makes of a wrench command, not applied: the (4, N)
+        thrust [N] and torques [N·m] its rotor thrusts give (the wrench delivered)."""
+        out, _ = mix(self.vp, thrust_n, torque_frd_nm[0], torque_frd_nm[1], torque_frd_nm[2])
+        return np.stack(self._wrench(out))
+
     # -- stepping --------------------------------------------------------------------
     def _wrench(self, t):
         """``rotor_wrench`` of (4, N) rotor thrusts: the signs ±1 of ROLL/PITCH/YAW_SIGN as

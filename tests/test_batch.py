@@ -44,12 +44,19 @@ def test_gust_every_gain_type_in_a_dispersed_batch_equals_the_scalar_engine(vehi
 
 
 @pytest.mark.slow
-def test_the_numpy_paths_equal_the_scalar_engine_too(vehicle, monkeypatch):
-    """Where numba is installed the law and the RK4 step run compiled; here both in numpy."""
+def test_feedforward_and_every_vehicle_cut_mode_equal_the_scalar_engine(vehicle, tmp_path, monkeypatch):
+    """Issue 12's law: rigid-body feed-forward (tuned-ff) and the three answers to a command
+    the mixer cut (freeze, the default, is in the tests above); the numpy RK4 step here."""
     monkeypatch.setenv("GVAC_BATCH_JIT", "0")
+    names = ["tuned-ff"]
+    for mode in ("compensate", "ignore"):
+        f = tmp_path / f"cut-{mode}.yaml"
+        f.write_text(f"extends: tuned\ndefaults: {{vehicle_cut: {mode}}}\n")
+        names.append(str(f))
     scen = dataclasses.replace(config.load("scenario", "gust"), duration_s=13.0)
-    res, record = check_batch_equals_scalar(vehicle, scen, GVAC_PRESETS)
+    res, record = check_batch_equals_scalar(vehicle, scen, tuple(names))
     assert not res.metrics["diverged"][record].any()
+    assert res.metrics["saturated_fraction"][record].max() > 0.0     # the cut had something to do
 
 
 @pytest.mark.slow

@@ -118,14 +118,19 @@ class _Group:
         self.pred = (BatchDelayPredictor([vehicle_model(flights[i].vehicle) for i in idx])
                      if horizon > 0.0 else None)
 
-    def update(self, stamp, t, p, v, q, w, ref, ref_params, rates_out):
+    def update(self, stamp, t, p, v, q, w, ref, ref_params, rates_out, delivered):
+        """As ``sim.simulate``'s control step; ``delivered`` (4, N of the batch): what the mixer
+        made of each flight's previous command (GVAC is told it; the baselines are not)."""
         if len(self.idx) != p.shape[1]:
             p, v, q, w = (a[:, self.idx] for a in (p, v, q, w))
+        kw = {}
+        if isinstance(self.ctrl, BatchGvac):
+            kw["delivered"] = None if delivered is None else delivered[:, self.idx]
         if self.pred is None:
-            return self.ctrl.update(stamp, p, v, q, w, ref, rates_out=rates_out)
+            return self.ctrl.update(stamp, p, v, q, w, ref, rates_out=rates_out, **kw)
         stamp, p, v, q, w = self.pred.predict(stamp, p, v, q, w, self.horizon)
         cmd, st = self.ctrl.update(stamp, p, v, q, w, reference_at(ref_params, t + self.horizon),
-                                   rates_out=rates_out)
+                                   rates_out=rates_out, **kw)
         self.pred.record(t + self.horizon, cmd.thrust_n, cmd.torque_frd_nm)
         return cmd, st
 
@@ -145,8 +150,11 @@ def _merge(groups, parts, n):
     rates = None if cmds[0].rates_frd_radps is None else scatter([c.rates_frd_radps for c in cmds], (3,))
     cmd = BatchCommand(scatter([c.thrust_n for c in cmds], ()), scatter([c.torque_frd_nm for c in cmds], (3,)),
                        rates)
-    fields = {f: scatter([getattr(s, f) for s in sts], (4,)) for f in BatchStatus._fields[2:]}
-    return cmd, BatchStatus(sts[0].time_s, scatter([s.delta for s in sts], ()), **fields)
+    fields = {f: scatter([getattr(s, f) for s in sts], (4,)) for f in BatchStatus._fields[2:-2]}
+    cut = scatter([np.zeros((4, len(g.idx)), dtype=bool) if s.cut is None else s.cut
+                   for g, s in zip(groups, sts)], (4,))
+    return cmd, BatchStatus(sts[0].time_s, scatter([s.delta for s in sts], ()), **fields, cut=cut,
+                            gaps_clamped=max(s.gaps_clamped for s in sts))
 
 
 def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
@@ -173,6 +181,7 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
     record = list(record)
     logs: dict = {i: [] for i in record}
     n_steps = int(round(scen.duration_s * phys_hz))
+    delivered = None
     wall0 = time.perf_counter()
     with np.errstate(all="ignore"):
         for k in range(n_steps):
@@ -180,8 +189,10 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
             if k % ratio == 0:
                 p, v, q, w = plant.measure()
                 ref = reference_at(scen.reference, t)
-                parts = [g.update(plant.t, t, p, v, q, w, ref, scen.reference, bool(record)) for g in groups]
+                parts = [g.update(plant.t, t, p, v, q, w, ref, scen.reference, bool(record), delivered)
+                         for g in groups]
                 cmd, st = _merge(groups, parts, n)
+                delivered = plant.mix(cmd.thrust_n, cmd.torque_frd_nm)   # sim.py: Plant.mix
                 j = k // ratio
                 queue[j % depth, 0] = cmd.thrust_n
                 queue[j % depth, 1:] = cmd.torque_frd_nm
@@ -215,6 +226,8 @@ def _log_row(i, t, ref, errs, cmd, st) -> list[float]:
         row += [float(a[c, i]) for a in (st.v1, st.v2, st.zeta1, st.zeta2, st.theta_hat, st.eps_hat)]
     row += [float(st.delta[i]), 1.0 if st.saturated[:, i].any() else 0.0]
     row += [1.0 if st.saturated[c, i] else 0.0 for c in range(4)]
+    row += [1.0 if st.cut is not None and st.cut[c, i] else 0.0 for c in range(4)]
+    row.append(float(st.gaps_clamped))
     return row
 
 

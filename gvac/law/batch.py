@@ -1,5 +1,10 @@
 """The GVAC law of ``controller.py`` / ``channel.py`` for N vehicles at once (numpy).
 
+A step is the scalar one: the previous step integrated over the interval since the previous
+stamp, with what the vehicle delivered of its command (``_advance``, the cut per channel and
+the ``vehicle_cut`` modes), then ν of the four channels (``_command``), u = (ν + g)/b_1 and
+τ = J ν (or ``rigid_body_torque`` with ``feedforward: rigid_body``), limited.
+
 Channel states are (4, N) arrays: row 0 altitude, 1 roll, 2 pitch, 3 yaw; each vehicle has
 its own ``ControllerParams`` and ``VehicleModel``. Every formula is the scalar one, in the
 same order of operations (``Channel.update``, ``FunctionGain``, ``FuzzyBasis.norm2``,
@@ -11,18 +16,17 @@ here the same way; tests/test_batch.py compares the two on whole flights.
 from __future__ import annotations
 
 import math
-import os
 from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from .batch_jit import CHP, gvac_kernel
 from .controller import Reference
 from .filter import CommandFilter
 from .params import GAIN_TYPES, ControllerParams, GainParams, VehicleModel
 from .stepclock import StepClock
 
 CHANNEL_FIELDS = ("altitude", "roll", "pitch", "yaw")
+CUT_TOLERANCE = 1e-5          # controller.CUT_TOLERANCE
 TWO_PI = 2.0 * math.pi
 
 
@@ -143,6 +147,8 @@ class BatchStatus(NamedTuple):
     u: np.ndarray
     u_sat: np.ndarray
     saturated: np.ndarray
+    cut: np.ndarray | None = None      # (4, N): the vehicle did not deliver the previous command
+    gaps_clamped: int = 0
 
 
 class BatchCommand(NamedTuple):
@@ -161,15 +167,15 @@ class BatchGvac:
     agree to ~1e-12 except where a chattering loop amplifies single ulps."""
 
     def __init__(self, params: Sequence[ControllerParams], models: Sequence[VehicleModel],
-                 exact: bool = False, jit: bool | None = None):
+                 exact: bool = False):
         params, models = list(params), list(models)
         if len(params) != len(models):
             raise ValueError("one VehicleModel per controller")
         self.n = n = len(params)
         p0 = params[0]
         for p in params:
-            if (p.nominal_dt_s, p.dt_max_s) != (p0.nominal_dt_s, p0.dt_max_s):
-                raise ValueError("a batch shares one step clock: nominal_dt_s and dt_max_s must agree")
+            if p.dt_max_s != p0.dt_max_s:
+                raise ValueError("a batch shares one step clock: dt_max_s must agree")
         chans = [[getattr(p, f) for p in params] for f in CHANNEL_FIELDS]
         self.g_v1 = BatchGain([[c.gain_v1 for c in row] for row in chans], exact)
         self.g_zeta1 = BatchGain([[c.gain_zeta1 for c in row] for row in chans], exact)
@@ -204,35 +210,24 @@ class BatchGvac:
         self.u_min = np.vstack([np.array([m.thrust_min_n for m in models]), -tq])
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
         self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
-        self.nominal_dt_s, self.dt_max_s = p0.nominal_dt_s, p0.dt_max_s
-        if jit is None:                  # exact mode is the numpy path (its libm test)
-            jit = gvac_kernel is not None and not exact and os.environ.get("GVAC_BATCH_JIT", "1") != "0"
-        self.jit = bool(jit)
-        if self.jit:
-            self._pack(chans)
+        self.dt_max_s = p0.dt_max_s
+        self.ff = np.array([p.feedforward == "rigid_body" for p in params])
+        self.any_ff = bool(self.ff.any())
+        self.j = jj
+        self.grav = np.array([m.gravity_mps2 for m in models])
+        self.range = np.vstack([np.array([m.thrust_max_n - m.thrust_min_n for m in models]), 2 * tq])
+        cuts = np.array([[c.vehicle_cut for c in row] for row in chans])
+        self.cut_compensate, self.cut_freeze = cuts == "compensate", cuts == "freeze"
+        self.lead = f("rate_lead_s")
         self.reset()
-
-    def _pack(self, chans) -> None:
-        """The parameters as the compiled step takes them, vehicle-major (``batch_jit``)."""
-        gs = (self.g_v1, self.g_zeta1, self.g_v2, self.g_zeta2)
-        gains = np.stack([np.stack([g.type.astype(float), g.k0, g.p1, g.p2, g.gmax, g.log_lam, g.lam, g.Pi])
-                          for g in gs])                                   # (4 gains, 8, 4 ch, N)
-        self._gains = np.ascontiguousarray(gains.transpose(3, 2, 0, 1))
-        self._fz_c = np.ascontiguousarray(np.stack(self.fuzzy.centers).transpose(2, 1, 0))
-        self._fz_n = np.ascontiguousarray(np.array([[len(c.fuzzy.centers) for c in row] for row in chans],
-                                                   dtype=np.int64).T)
-        cols = {"inv_w2": self.fuzzy.inv_w2, "sat_comp": self.sat_comp.astype(float)}
-        self._chp = np.ascontiguousarray(np.stack([cols.get(k, getattr(self, k, None)) for k in CHP], axis=-1)
-                                         .transpose(1, 0, 2))             # (N, 4, 13)
-        self._vpar = np.ascontiguousarray(np.vstack((self.cos_min, self.mass, self.inv_j)).T)
-        self._mats_t: dict = {}
 
     def reset(self) -> None:
         z = np.zeros((4, self.n))
         self.q1, self.q2 = z.copy(), z.copy()
         self.zeta1, self.zeta2, self.theta_hat, self.eps_hat = z.copy(), z.copy(), z.copy(), z.copy()
-        self._state = np.zeros((self.n, 4, 6))      # the compiled step's q1, q2, ζ1, ζ2, Θ̂, ε̂
-        self.clock = StepClock(self.nominal_dt_s, self.dt_max_s)
+        self.clock = StepClock(self.dt_max_s)
+        self._held = None
+        self._step = None
 
     def _matrices(self, dt: float):
         key = round(dt, 9)
@@ -246,68 +241,94 @@ class BatchGvac:
             self._mats[key] = m
         return m
 
-    def update(self, stamp_s: float, p, v, q, w, ref: Reference, rates_out: bool = False):
+    def update(self, stamp_s: float, p, v, q, w, ref: Reference, rates_out: bool = False,
+               delivered=None):
         """One control step from the measured state (arrays as ``BatchPlant.measure`` gives),
-        stamped ``stamp_s`` [s]; returns (BatchCommand, BatchStatus)."""
+        stamped ``stamp_s`` [s]; returns (BatchCommand, BatchStatus). ``delivered``: (4, N)
+        thrust [N] and torques [N·m] the mixer made of the previous command (None: all of it),
+        as ``QuadrotorController.update`` takes it. First the previous step is integrated
+        over the interval since the previous stamp, then the new command is computed."""
         t, dt = self.clock.tick(stamp_s)
+        cut = self._advance(dt, delivered)
         decay = np.empty(self.n)
         for beta, idx in self._beta_groups:         # math.exp, as delta_schedule
             decay[idx] = math.exp(-beta * t)
         delta = np.maximum(self.delta0 * decay, self.delta_min)
-        if self.jit:
-            return self._update_jit(t, dt, delta, p, v, q, w, ref, rates_out)
         roll, pitch, yaw = quat_to_euler(q)
-        sphi, cphi = np.sin(roll), np.cos(roll)
-        cth = np.cos(pitch)
-        tth = np.sin(pitch) / cth
-        pr, qr, rr = w
+        rates = self._euler_rates(roll, pitch, w)
+        cc = np.maximum(np.cos(roll) * np.cos(pitch), self.cos_min)
         x1 = np.stack((-p[2], roll, pitch, yaw))
-        x2 = np.stack((-v[2], pr + (qr * sphi + rr * cphi) * tth, qr * cphi - rr * sphi,
-                       (qr * sphi + rr * cphi) / cth))
-        cc = np.maximum(cphi * cth, self.cos_min)
-        b = np.vstack((cc / self.mass, self.inv_j))
+        x2 = np.stack((-v[2], rates[0], rates[1], rates[2]))
         e, ed = ref.euler_rad, ref.euler_rate_radps
         xd = np.array([ref.altitude_m, e[0], e[1], e[2]])[:, None]
         xd_dot = np.array([ref.altitude_rate_mps, ed[0], ed[1], ed[2]])[:, None]
-        st = self._channels(x1, x2, xd, xd_dot, b, delta, dt, t)
-        rates = None
-        if rates_out:
-            a = np.minimum(np.maximum(st.alpha[1:], -self.alpha_limit[1:]), self.alpha_limit[1:])
-            sth = np.sin(pitch)
-            rates = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
-                              -sphi * a[1] + cphi * cth * a[2]))
-        return BatchCommand(st.u_sat[0], st.u_sat[1:], rates), st
-
-    def _update_jit(self, t, dt, delta, p, v, q, w, ref, rates_out):
-        e, ed = ref.euler_rad, ref.euler_rate_radps
-        xd = np.array([ref.altitude_m, e[0], e[1], e[2]])
-        xd_dot = np.array([ref.altitude_rate_mps, ed[0], ed[1], ed[2]])
-        key = round(dt, 9) if dt > 0.0 else None
-        mats = self._mats_t.get(key)
-        if mats is None:
-            mats = (np.zeros((self.n, 4, 6)) if key is None else
-                    np.ascontiguousarray(np.stack(self._matrices(dt)).transpose(2, 1, 0)))
-            self._mats_t = {key: mats, **({} if len(self._mats_t) > 64 else self._mats_t)}
-        out = np.empty((self.n, 4, 9))
-        euler = np.empty((self.n, 2))
-        c = np.ascontiguousarray
-        gvac_kernel(dt, c(q.T), c(w.T), c(p[2]), c(v[2]), xd, xd_dot, delta, self._gains, self._fz_c,
-                    self._fz_n, self._chp, self._vpar, mats, self._state, out, euler)
-        o = out.transpose(2, 1, 0)                     # (9, 4, N)
-        self.theta_hat, self.eps_hat = self._state[:, :, 4].T.copy(), self._state[:, :, 5].T.copy()
-        st = BatchStatus(t, delta, o[0], o[1], o[2], o[3], o[4], o[5], self.theta_hat, self.eps_hat,
-                         o[6], o[7], o[8] != 0.0)
-        rates = None
-        if rates_out:
-            roll, pitch = euler.T
+        nu = self._command(x1, x2, xd, xd_dot, delta)
+        b_z = cc / self.mass
+        u_z = (nu[0] + self.grav) / b_z                    # k_1 = −g
+        j = self.j
+        tau = np.stack((j[0] * nu[1], j[1] * nu[2], j[2] * nu[3]))     # b_i = 1/J_i, k_i = 0
+        if self.any_ff:
+            ff = rigid_body_torque(roll, pitch, rates, w, nu[1:], j)
+            tau = np.where(self.ff, ff, tau)
+        u = np.vstack((u_z, tau))
+        u_sat = np.where(u > self.u_max, self.u_max, np.where(u < self.u_min, self.u_min, u))
+        u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
+        self._held = (u, u_sat, b_z, roll, pitch)
+        z1, _, v1, v2, zeta1, zeta2, _, _, alpha, _, x_c_dot = self._step[:11]
+        st = BatchStatus(t, delta, z1, v1, v2, zeta1, zeta2, alpha, self.theta_hat, self.eps_hat,
+                         u, u_sat, u != u_sat, cut, self.clock.gaps_clamped)
+        body = None
+        if rates_out:          # _rate_setpoint: α (+ lead·ẋ_c of the same instant), limited
+            lim = self.alpha_limit[1:]
+            a = np.where(self.lead[1:] != 0.0, alpha[1:] + self.lead[1:] * x_c_dot[1:], alpha[1:])
+            a = np.minimum(np.maximum(a, -lim), lim)
             sphi, cphi, sth, cth = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
-            a = np.minimum(np.maximum(st.alpha[1:], -self.alpha_limit[1:]), self.alpha_limit[1:])
-            rates = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
-                              -sphi * a[1] + cphi * cth * a[2]))
-        return BatchCommand(st.u_sat[0], st.u_sat[1:], rates), st
+            body = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
+                             -sphi * a[1] + cphi * cth * a[2]))
+        self.last_cut = cut
+        return BatchCommand(u_sat[0], u_sat[1:], body), st
 
-    def _channels(self, x1, x2, xd, xd_dot, b, delta, dt, t) -> BatchStatus:
-        """``Channel.update`` of the four channels at once."""
+    def _euler_rates(self, roll, pitch, w):
+        """``frames.body_to_euler_rates`` with cos θ guarded at cos(max_tilt), as the law."""
+        p, q, r = w
+        sphi, cphi = np.sin(roll), np.cos(roll)
+        cth = np.cos(pitch)
+        cth = np.where(np.abs(cth) < self.cos_min, np.copysign(self.cos_min, cth), cth)
+        tth = np.sin(pitch) / cth
+        return (p + (q * sphi + r * cphi) * tth, q * cphi - r * sphi, (q * sphi + r * cphi) / cth)
+
+    def _excess(self, u, applied):
+        """``QuadrotorController._excess``: b_1·ΔT, and Δτ_i/J_i or W J⁻¹ Δτ (feed-forward)."""
+        _, _, b_z, roll, pitch = self._held
+        j = self.j
+        d_acc = [(applied[i + 1] - u[i + 1]) / j[i] for i in range(3)]
+        if self.any_ff:
+            wd = self._euler_rates(roll, pitch, d_acc)
+            d_acc = [np.where(self.ff, wd[i], d_acc[i]) for i in range(3)]
+        return np.vstack((b_z * (applied[0] - u[0]), *d_acc))
+
+    def _advance(self, dt: float, delivered):
+        """``QuadrotorController._advance``: integrate the previous step over dt; per channel
+        and vehicle, whether the vehicle cut the command."""
+        cut = np.zeros((4, self.n), dtype=bool)
+        if self._held is None or not dt > 0.0:
+            return cut
+        u, u_sat = self._held[0], self._held[1]
+        applied = u_sat
+        if delivered is not None:
+            cut = np.abs(delivered - u_sat) > CUT_TOLERANCE * self.range
+            applied = np.where(cut, delivered, u_sat)
+        with np.errstate(all="ignore"):
+            own = self._excess(u, u_sat)
+            own = np.where((u != u_sat).any(axis=0), own, 0.0)
+            full = np.where(cut.any(axis=0), self._excess(u, applied), own)
+        x = np.where(self.cut_compensate, full, own)
+        freeze = np.where(self.cut_compensate, full != 0.0, (own != 0.0) | (self.cut_freeze & (full != own)))
+        self._channel_advance(dt, x, freeze)
+        return cut
+
+    def _command(self, x1, x2, xd, xd_dot, delta):
+        """``Channel.command`` of the four channels at once: ν (4, N); keeps the step."""
         z1 = x1 - xd
         z1[3] = wrap_pi(z1[3])
         zeta1, zeta2 = self.zeta1, self.zeta2
@@ -325,27 +346,40 @@ class BatchGvac:
             th_term = np.where(d_th > 0.0, v2 * s2 / d_th, 0.0)
             eps_term = np.where(d_eps > 0.0, v2 / d_eps, 0.0)
             nu = (-self.g_v2(v2) * v2 - 0.5 * self.g_zeta2(zeta2) * v2 - z1 - self.l2 * s_z2
-                  - self.theta_hat * th_term - self.eps_hat * eps_term - self.k + x_c_dot)
-            u = nu / b
-        u_sat = np.where(u > self.u_max, self.u_max, np.where(u < self.u_min, self.u_min, u))
-        u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
-        saturated = u_sat != u
-        if dt > 0.0:
-            lim = self.alpha_limit
-            a = np.where(alpha > lim, lim, np.where(alpha < -lim, -lim, alpha))
-            f00, f01, g0, f10, f11, g1 = self._matrices(dt)
-            q1, q2 = self.q1, self.q2
-            self.q1 = f00 * q1 + f01 * q2 + g0 * a
-            self.q2 = f10 * q1 + f11 * q2 + g1 * a
-            with np.errstate(invalid="ignore"):
-                sat_term = np.where(saturated & self.sat_comp, b * (u_sat - u), 0.0)
-            sat_term = np.where(np.isfinite(sat_term), sat_term, 0.0)
-            self.zeta1 = zeta1 + dt * (self.neg_l1 * s_z1 + zeta2 + (x_c - alpha))
-            self.zeta2 = zeta2 + dt * (self.neg_l2 * s_z2 - zeta1 + sat_term)
-            th = self.theta_hat + dt * self.c * (v2 * th_term - self.theta_hat * delta)
-            ep = self.eps_hat + dt * self.r * (v2 * eps_term - self.eps_hat * delta)
-            free = ~saturated
-            self.theta_hat = np.where(free, np.minimum(np.maximum(th, 0.0), self.theta_max), self.theta_hat)
-            self.eps_hat = np.where(free, np.minimum(np.maximum(ep, 0.0), self.eps_max), self.eps_hat)
-        return BatchStatus(t, delta, z1, v1, v2, zeta1, zeta2, alpha, self.theta_hat, self.eps_hat,
-                           u, u_sat, saturated)
+                  - self.theta_hat * th_term - self.eps_hat * eps_term + x_c_dot)
+        self._step = (z1, z2, v1, v2, zeta1, zeta2, s_z1, s_z2, alpha, x_c, x_c_dot, s2, th_term,
+                      eps_term, delta)
+        return nu
+
+    def _channel_advance(self, dt, excess, freeze) -> None:
+        """``Channel.advance`` of the four channels (torque path: every second step applied)."""
+        (_, _, _, v2, zeta1, zeta2, s_z1, s_z2, alpha, x_c, _, _, th_term, eps_term, delta) = self._step
+        lim = self.alpha_limit
+        a = np.where(alpha > lim, lim, np.where(alpha < -lim, -lim, alpha))
+        f00, f01, g0, f10, f11, g1 = self._matrices(dt)
+        q1, q2 = self.q1, self.q2
+        self.q1 = f00 * q1 + f01 * q2 + g0 * a
+        self.q2 = f10 * q1 + f11 * q2 + g1 * a
+        self.zeta1 = zeta1 + dt * (self.neg_l1 * s_z1 + zeta2 + (x_c - alpha))
+        sat_term = np.where(self.sat_comp & np.isfinite(excess), excess, 0.0)
+        self.zeta2 = zeta2 + dt * (self.neg_l2 * s_z2 - zeta1 + sat_term)
+        th = self.theta_hat + dt * self.c * (v2 * th_term - self.theta_hat * delta)
+        ep = self.eps_hat + dt * self.r * (v2 * eps_term - self.eps_hat * delta)
+        free = ~freeze
+        self.theta_hat = np.where(free, np.minimum(np.maximum(th, 0.0), self.theta_max), self.theta_hat)
+        self.eps_hat = np.where(free, np.minimum(np.maximum(ep, 0.0), self.eps_max), self.eps_hat)
+
+
+def rigid_body_torque(roll, pitch, euler_rates, omega, nu, j):
+    """``controller.rigid_body_torque`` on arrays: τ = J(W⁻¹ν + (dW⁻¹/dt)Θ̇) + ω × Jω."""
+    dphi, dth, dpsi = euler_rates
+    sp, cp, st, ct = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
+    acc = (nu[0] - st * nu[2], cp * nu[1] + sp * ct * nu[2], -sp * nu[1] + cp * ct * nu[2])
+    d0 = -ct * dth * dpsi
+    d1 = -sp * dphi * dth + (cp * ct * dphi - sp * st * dth) * dpsi
+    d2 = -cp * dphi * dth + (-sp * ct * dphi - cp * st * dth) * dpsi
+    dw = (acc[0] + d0, acc[1] + d1, acc[2] + d2)
+    p, q, r = omega
+    jx, jy, jz = j
+    gyro = (q * jz * r - r * jy * q, r * jx * p - p * jz * r, p * jy * q - q * jx * p)
+    return np.stack((jx * dw[0] + gyro[0], jy * dw[1] + gyro[1], jz * dw[2] + gyro[2]))

@@ -45,7 +45,7 @@ class BatchGeometric:
         self.reset()
 
     def reset(self) -> None:
-        self.clock = StepClock(0.004, 0.05)
+        self.clock = StepClock(0.05)
 
     def update(self, stamp_s: float, p, v, q, w, ref: Reference, rates_out: bool = False):
         t, _ = self.clock.tick(stamp_s)

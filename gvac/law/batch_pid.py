@@ -31,8 +31,8 @@ class BatchPid:
         self.n = n = len(params)
         p0 = params[0]
         for p in params:
-            if (p.nominal_dt_s, p.dt_max_s) != (p0.nominal_dt_s, p0.dt_max_s):
-                raise ValueError("a batch shares one step clock: nominal_dt_s and dt_max_s must agree")
+            if p.dt_max_s != p0.dt_max_s:
+                raise ValueError("a batch shares one step clock: dt_max_s must agree")
         self.ff = np.array([p.rate_feedforward for p in params])
 
         def a(get):
@@ -52,7 +52,7 @@ class BatchPid:
         self.t_min = np.array([m.thrust_min_n for m in models])
         self.t_max = np.array([m.thrust_max_n for m in models])
         self.tq_max = np.array([m.torque_max_nm for m in models]).T
-        self.nominal_dt_s, self.dt_max_s = p0.nominal_dt_s, p0.dt_max_s
+        self.dt_max_s = p0.dt_max_s
         self.reset()
 
     def reset(self) -> None:
@@ -60,7 +60,7 @@ class BatchPid:
         self.prev_vz_err = None
         self.integral = np.zeros((3, self.n))
         self.prev_rate = None
-        self.clock = StepClock(self.nominal_dt_s, self.dt_max_s)
+        self.clock = StepClock(self.dt_max_s)
 
     def update(self, stamp_s: float, p, v, q, w, ref: Reference, rates_out: bool = False):
         t, dt = self.clock.tick(stamp_s)
