@@ -32,7 +32,9 @@ from .endpoint import UdpEndpoint
 from .intake import Counters, Intake
 from .onboard import OnboardLoops
 from .plant import Plant
-from .streams import GCS_STREAMS, MAX_SAMPLE_HZ, OFFBOARD_STREAMS, REQUESTABLE, SAMPLE_ID, STREAMABLE, Telemetry
+from .gcs import GroundProtocols
+from .params import Params
+from .streams import GCS_STREAMS, OFFBOARD_STREAMS, REQUESTABLE, SAMPLE_ID, Telemetry, set_interval
 
 
 @dataclass
@@ -62,6 +64,9 @@ class SitlOptions:
                                  self.stream_live_s, self.home[2])
 
 
+LATCH_MATCHES = 3          # sample-stamped setpoints in a row that make a sender's stamps trusted
+
+
 class SitlServer:
     def __init__(self, plant: Plant, options: SitlOptions, gains: Px4Gains = Px4Gains(),
                  log=print):
@@ -87,12 +92,16 @@ class SitlServer:
         self.telemetry = Telemetry(plant, self.commander, self.onboard, options.home, limits)
         self.count = Counters()
         self.intake = Intake(self.count, options.system_id, options.component_id, limits)
+        self.params = Params(self.commander, self.onboard, options.system_id)
+        self.gcs = GroundProtocols(self.params, self.count, self.log)
         self.samples = SampleBook()
         self.pacer = Pacer(self, options.lockstep, options.lockstep_wait_s, options.lockstep_spin_s,
                            self.phys_hz)
         self.setpoint = None                 # the newest valid offboard setpoint
         self.setpoint_stamp_us: int | None = None
-        self.sample_stamped = False          # the sender stamps setpoints with our samples' time
+        # senders (system, component) that stamp setpoints with our samples' time: the number
+        # of their setpoints in a row that matched a sample (LATCH_MATCHES: latched for good)
+        self.stamp_matches: dict[tuple[int, int], int] = {}
         self._hb_wall = 0.0
         self._hb_step = -10**9
         self._last_reject_report = (0.0, 0)
@@ -213,7 +222,9 @@ class SitlServer:
         if verdict == "command":
             return self.on_command(link, msg)
         if verdict == "setpoint":
-            return self.on_setpoint(*payload)
+            return self.on_setpoint(*payload, (msg.get_srcSystem(), msg.get_srcComponent()))
+        if verdict == "gcs":
+            return self.gcs.handle(link, msg)
         if verdict == "timesync":
             self.on_timesync(link, payload)
             return True
@@ -221,19 +232,21 @@ class SitlServer:
             self.log(f"[sitl] dropped: {payload}")
         return False
 
-    def on_setpoint(self, sp, stamp_us: int) -> bool:
-        """The newest setpoint wins, once the sender stamps its setpoints with the sample they
-        answer (as ``gvac offboard`` and any lockstep partner do; the first setpoint whose stamp
-        equals a sample's tells): from then on one stamped after the newest sample sent is
-        invalid (False: counted as rejected, releases no lockstep wait), and one stamped at or
-        before the one applied is not applied (an exact repeat counts as ``duplicate``, anything
-        else as ``reordered``: late, or overtaken on the link). Before that, setpoints apply
-        in the order they arrive, as PX4 applies them (clients stamp 0 or their own clock)."""
+    def on_setpoint(self, sp, stamp_us: int, sender=(0, 0)) -> bool:
+        """The newest setpoint wins, for a sender that stamps its setpoints with the sample they
+        answer (as ``gvac offboard`` and any lockstep partner do: three setpoints in a row whose
+        stamps are samples' tell): one stamped after the newest sample sent is invalid (False:
+        counted as rejected, releases no lockstep wait); one stamped at or before the one
+        applied is not applied (an exact repeat counts as ``duplicate``, anything else as
+        ``reordered``: late, or overtaken on the link). Other senders' setpoints apply in the
+        order they arrive, as PX4 applies them (clients stamp 0 or their own clock)."""
         c = self.count
         newest_ms = self.samples.last_sample_ms
-        if not self.sample_stamped and stamp_us % 1000 == 0 and stamp_us // 1000 in self.samples.sample_wall:
-            self.sample_stamped = True
-        if not self.sample_stamped:
+        n = self.stamp_matches.get(sender, 0)
+        if n < LATCH_MATCHES:
+            sample = stamp_us % 1000 == 0 and stamp_us // 1000 in self.samples.sample_wall
+            n = self.stamp_matches[sender] = n + 1 if sample else 0
+        if n < LATCH_MATCHES:
             c.in_arrival_order += 1
         elif stamp_us > 1000 * (newest_ms if newest_ms is not None else self.time_ms()):
             c.from_future += 1
@@ -249,7 +262,9 @@ class SitlServer:
         self.commander.setpoint_received()
         self.pacer.setpoint(stamp_ms, newest_ms)
         self.samples.answer(stamp_ms, self.counting())
-        self.setpoint, self.setpoint_stamp_us = sp, stamp_us
+        self.setpoint = sp
+        if n >= LATCH_MATCHES:          # only a trusted stamp sets the bar for the next one
+            self.setpoint_stamp_us = stamp_us
         if self.commander.offboard:
             c.setpoints_applied += 1
         else:
@@ -296,6 +311,8 @@ class SitlServer:
             mavlink.MAV_CMD_NAV_TAKEOFF: lambda p: cmdr.takeoff(p[6]),
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: lambda p: self.cmd_message_interval(link, p),
             mavlink.MAV_CMD_REQUEST_MESSAGE: lambda p: self.cmd_request_message(link, p),
+            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self.cmd_request_message(
+                link, [float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)]),
         }.get(cmd)
         if handler is None:
             self.ack(link, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
@@ -320,26 +337,12 @@ class SitlServer:
         return result
 
     def cmd_message_interval(self, link: UdpEndpoint, p) -> int:
-        mid, interval_us = p[0], p[1]
-        if not (math.isfinite(mid) and math.isfinite(interval_us)):
-            raise InvalidCommand(f"message {mid}, interval {interval_us} µs: not finite")
-        if int(mid) not in STREAMABLE:
-            return mavlink.MAV_RESULT_DENIED
-        mid = int(mid)
-        if interval_us == 0:
-            hz = link.schedule.defaults.get(mid, 0.0)
-        elif interval_us < 0:
-            hz = 0.0
-        else:
-            hz = 1e6 / interval_us
-            if hz > self.phys_hz:
-                return mavlink.MAV_RESULT_DENIED
-            if mid == SAMPLE_ID and hz > MAX_SAMPLE_HZ:
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Samples above {MAX_SAMPLE_HZ:g} Hz: "
-                                "ms stamps would collide")
-                return mavlink.MAV_RESULT_DENIED
-        link.schedule.set_rate(mid, hz, self.plant.steps)
-        return mavlink.MAV_RESULT_ACCEPTED
+        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+            raise InvalidCommand(f"message {p[0]}, interval {p[1]} µs: not finite")
+        result, warning = set_interval(link.schedule, int(p[0]), p[1], self.phys_hz, self.plant.steps)
+        if warning:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, warning)
+        return result
 
     def cmd_request_message(self, link: UdpEndpoint, p) -> int:
         mid = p[0]
