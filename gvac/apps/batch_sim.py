@@ -117,6 +117,8 @@ class _Group:
         self.ctrl = make_controller_batch([flights[i] for i in idx], exact)
         self.pred = (BatchDelayPredictor([vehicle_model(flights[i].vehicle) for i in idx])
                      if horizon > 0.0 else None)
+        if self.pred is not None:          # sim.simulate: one horizon, capped, for all three uses
+            self.horizon = self.pred.horizon(horizon)
 
     def update(self, stamp, t, p, v, q, w, ref, ref_params, rates_out, delivered):
         """As ``sim.simulate``'s control step; ``delivered`` (4, N of the batch): what the mixer

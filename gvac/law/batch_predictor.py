@@ -64,10 +64,14 @@ class BatchDelayPredictor:
         self._lag(self._target(self.current), t - self.t)
         self.t = max(self.t, t)
 
+    def horizon(self, horizon_s: float) -> float:
+        """``DelayPredictor.horizon``: ``horizon_s`` within [0, max_horizon_s]."""
+        return min(max(horizon_s, 0.0), self.max_horizon_s)
+
     def predict(self, time_s: float, p, v, q, w, horizon_s: float):
-        """(stamp, p, v, q, omega): the measured state carried ``horizon_s`` ahead."""
+        """(stamp, p, v, q, omega): the measured state carried ``horizon_s`` ahead (capped)."""
         self._advance_to(time_s)
-        h_total = min(max(horizon_s, 0.0), self.max_horizon_s)
+        h_total = self.horizon(horizon_s)
         if h_total <= 0.0:
             return time_s, p, v, q, w
         n = max(1, math.ceil(h_total / self.step_s - 1e-9))
