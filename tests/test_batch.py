@@ -1,0 +1,143 @@
+"""The batch engine against the scalar one: the same flight inside a batch of 64 (the others
+dispersed) follows the scalar trajectory, the live ``sim.simulate``, within 1e-9 m / 1e-9 rad;
+every log column (commands, the law's internal states) agrees as closely."""
+import dataclasses
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from batch_check import GVAC_PRESETS, check_batch_equals_scalar
+from flight_common.environment import DisturbanceParams
+from gvac.apps import config
+from gvac.apps.batch_sim import Flight, latency_steps, metric_names, simulate_batch
+from sitl_plant.batch import BatchVehicles, mix
+from sitl_plant.batch_env import plant_streams
+from sitl_plant.mixer import Mixer
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def libm_numpy_env() -> dict:
+    """numpy's own SIMD exp, arctan2, tanh, … differ from libm's (which the scalar engine's
+    math module calls) by an ulp now and then; with every dispatched CPU feature of this
+    machine disabled, numpy runs its baseline loops, which call libm (checked below)."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    return {"NPY_DISABLE_CPU_FEATURES": " ".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f))}
+
+
+LIBM_CHECK = ("import math, numpy as np; x = np.linspace(-3, 3, 20001); "
+              "ok = all(np.array_equal(f(x), np.array([g(v) for v in x.tolist()])) for f, g in "
+              "((np.exp, math.exp), (np.tanh, math.tanh), (np.expm1, math.expm1), (np.sin, math.sin))); "
+              "y = np.abs(x); ok &= np.array_equal(np.log1p(y), np.array([math.log1p(v) for v in y.tolist()])); "
+              "ok &= np.array_equal(np.arctan2(x, 1.5), np.array([math.atan2(v, 1.5) for v in x.tolist()])); "
+              "print('libm' if ok else 'simd')")
+
+
+@pytest.mark.slow
+def test_gust_every_gain_type_in_a_dispersed_batch_equals_the_scalar_engine(vehicle):
+    res, record = check_batch_equals_scalar(vehicle, config.load("scenario", "gust"), GVAC_PRESETS)
+    assert sorted(res.metrics) == sorted(metric_names())
+    assert not res.metrics["diverged"][record].any()      # every nominal flight flies the gusts
+
+
+@pytest.mark.slow
+def test_feedforward_and_every_vehicle_cut_mode_equal_the_scalar_engine(vehicle, tmp_path, monkeypatch):
+    """Issue 12's law: rigid-body feed-forward (tuned-ff) and the three answers to a command
+    the mixer cut (freeze, the default, is in the tests above); the numpy RK4 step here."""
+    monkeypatch.setenv("GVAC_BATCH_JIT", "0")
+    names = ["tuned-ff"]
+    for mode in ("compensate", "ignore"):
+        f = tmp_path / f"cut-{mode}.yaml"
+        f.write_text(f"extends: tuned\ndefaults: {{vehicle_cut: {mode}}}\n")
+        names.append(str(f))
+    scen = dataclasses.replace(config.load("scenario", "gust"), duration_s=13.0)
+    res, record = check_batch_equals_scalar(vehicle, scen, tuple(names))
+    assert not res.metrics["diverged"][record].any()
+    assert res.metrics["saturated_fraction"][record].max() > 0.0     # the cut had something to do
+
+
+@pytest.mark.slow
+def test_paper_scenario_and_the_article_law_equal_the_scalar_engine_with_libm_numpy():
+    """The article's law (δ → 0, no limits) chatters, and its loop amplifies any ulp: with
+    numpy on libm's functions and the batch in exact mode, the logs are the scalar ones to
+    the last bit, on the `paper` scenario (tuned and paper) and on `gust` (paper)."""
+    env = {**os.environ, **libm_numpy_env()}
+    r = subprocess.run([sys.executable, "-c", LIBM_CHECK], env=env, capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == "libm", r.stdout + r.stderr
+    for args in (["paper", "tuned", "paper"], ["gust", "paper"]):
+        r = subprocess.run([sys.executable, os.path.join(HERE, "batch_check.py"), *args],
+                           env=env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0 and "batch = scalar, bitwise" in r.stdout, r.stdout + r.stderr[-3000:]
+
+
+@pytest.mark.slow
+def test_pid_geometric_and_latency_in_a_dispersed_batch_equal_the_scalar_engine(vehicle):
+    scen = dataclasses.replace(config.load("scenario", "gust"), duration_s=10.0)
+    check_batch_equals_scalar(vehicle, scen, ("pid",), record_latency=0.008)
+    check_batch_equals_scalar(vehicle, scen, ("geometric",))
+    check_batch_equals_scalar(vehicle, scen, ("tuned",), record_latency=0.008)
+
+
+def test_blocks_of_normals_are_the_successive_draws():
+    """What the per-vehicle block draws rest on: one (B, k) draw = B draws of k."""
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    blocks = a.standard_normal((50, 6))
+    assert np.array_equal(blocks, np.stack([b.standard_normal(6) for _ in range(50)]))
+    # and the streams are the scalar plant's: the same generators from the same seed
+    from sitl_plant.plant import Plant
+    d, s = plant_streams([5])
+    p = Plant(config.load("vehicle", "default"), seed=5)
+    assert np.array_equal(d[0].standard_normal(4), p.disturbances.rng.standard_normal(4))
+    assert np.array_equal(s[0].standard_normal(4), p.sensors.rng.standard_normal(4))
+
+
+def test_batch_mixer_equals_the_scalar_mixer_in_every_saturation_case(vehicle):
+    rng = np.random.default_rng(2)
+    n = 400
+    thrust = rng.uniform(-5.0, 40.0, n)
+    tq = rng.uniform(-1.5, 1.5, (3, n)) * np.array([[1.0], [1.0], [0.1]])
+    out, sat = mix(BatchVehicles([vehicle] * n), thrust, tq[0], tq[1], tq[2])
+    m = Mixer(vehicle)
+    for i in range(n):
+        r = m.mix(float(thrust[i]), tuple(float(x) for x in tq[:, i]))
+        assert tuple(out[:, i]) == r.rotor_thrust_n and bool(sat[i]) == r.saturated
+    assert 0.1 < sat.mean() < 0.9          # both branches were taken
+
+
+def test_latency_steps_follow_the_scalar_queue():
+    assert [latency_steps(x, 0.001) for x in (0.0, 0.0004, 0.0006, 0.004, 0.01)] == [0, 0, 1, 4, 10]
+
+
+def test_a_batch_refuses_flights_it_cannot_share(vehicle, tuned):
+    scen = config.load("scenario", "gust")
+    with pytest.raises(ValueError, match="same kinds of disturbance"):
+        other = dataclasses.replace(scen, disturbances=(DisturbanceParams(kind="constant"),))
+        simulate_batch([Flight(vehicle, tuned, scen), Flight(vehicle, tuned, other)])
+    with pytest.raises(ValueError, match="share duration"):
+        simulate_batch([Flight(vehicle, tuned, scen),
+                        Flight(vehicle, tuned, dataclasses.replace(scen, duration_s=5.0))])
+
+
+def test_the_compiled_rk4_step_is_the_numpy_step_to_the_last_bit(vehicle):
+    pytest.importorskip("numba")
+    from sitl_plant.batch import BatchPlant
+    scen = config.load("scenario", "gust")
+    rng = np.random.default_rng(4)
+    vs = [dataclasses.replace(vehicle, mass_kg=rng.uniform(1.5, 2.1), motor_time_constant_s=rng.uniform(0.01, 0.04),
+                              drag_quadratic_ns2pm2=tuple(rng.uniform(0.0, 0.2, 3))) for _ in range(50)]
+    plants = [BatchPlant(vs, disturbances=[scen.disturbances] * 50, noise=[scen.noise] * 50,
+                         seeds=list(range(50)), jit=jit) for jit in (False, True)]
+    cmds = np.random.default_rng(5).uniform(3.0, 8.0, (30, 4, 50))
+    highest = 0.0
+    for k in range(3000):                      # take-off, tumbling, landing again on the ground
+        for p in plants:
+            if k % 100 == 0:
+                p.motor_cmd = cmds[k // 100]
+            p.step()
+        highest = min(highest, float(plants[0].x[2].min()))
+    assert np.array_equal(plants[0].x, plants[1].x) and np.array_equal(plants[0].motors, plants[1].motors)
+    assert np.array_equal(plants[0].landed, plants[1].landed)
+    assert highest < -1.0 and plants[0].landed.any()     # they flew, and some came down
