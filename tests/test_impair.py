@@ -78,6 +78,13 @@ def test_full_gilbert_elliott_stationary_loss():
     assert abs(rate - spec.mean_loss()) < 0.01
 
 
+def test_every_delay_drawn_lies_in_delay_plus_jitter():
+    m = DirectionModel(parse_impairment("delay=4ms,jitter=6ms").up, random.Random(9))
+    delays = [d for _ in range(20_000) for d in m.fate()[0]]
+    assert min(delays) >= 0.004 and max(delays) <= 0.010
+    assert abs(sum(delays) / len(delays) - 0.007) < 4 * 0.006 / math.sqrt(12 * len(delays))
+
+
 def test_same_seed_same_fates():
     a = DirectionModel(parse_impairment("loss=0.2,jitter=5ms,dup=0.1").up, random.Random(3))
     b = DirectionModel(parse_impairment("loss=0.2,jitter=5ms,dup=0.1").up, random.Random(3))
@@ -95,6 +102,7 @@ class _Ends:
         self.proxy = ImpairmentProxy(parse_impairment(text), self.ctrl.getsockname())
         for s in (self.ctrl, self.ap):
             s.settimeout(0.5)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)   # bursts wait here unread
 
     def down(self, data: bytes) -> None:
         self.ap.sendto(data, ("127.0.0.1", self.proxy.listen_port))
@@ -133,8 +141,10 @@ def test_delay_and_jitter_bound_every_datagram_both_ways():
         got += e.collect(e.ctrl, 60 - len(got))
         assert len(got) == 60
         lat = [t - sent[int.from_bytes(d, "big")] for d, t in got]
-        assert min(lat) >= 0.004
-        assert max(lat) < 0.010 + 0.008
+        assert min(lat) >= 0.004              # never early: a hard property of the proxy
+        # the upper edge (10 ms) is the model's (below); what the proxy adds on top is its
+        # thread's scheduling, which a busy machine stretches: bounded loosely here
+        assert max(lat) < 0.010 + 0.1
         order = [int.from_bytes(d, "big") for d, _ in got]
         assert order != sorted(order)          # 6 ms of jitter at 1 ms spacing: overtaking
         # up: the controller answers the proxy's address, the proxy forwards to the autopilot
@@ -176,7 +186,13 @@ def test_loss_through_the_proxy_counts_what_it_drops():
             e.down(i.to_bytes(2, "big"))
             if i % 50 == 0:
                 time.sleep(0.002)
-        got = e.collect(e.ctrl, 400, timeout=0.5)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:         # the proxy has judged all 400
+            st = e.proxy.stats()["down"]
+            if st["received"] == 400 and st["dropped"] + st["sent"] == 400:
+                break
+            time.sleep(0.01)
+        got = e.collect(e.ctrl, st["sent"], timeout=2.0)
     st = e.proxy.stats()["down"]
     assert st["received"] == 400 and st["dropped"] + st["sent"] == 400 == st["dropped"] + len(got)
     assert abs(st["dropped"] / 400 - 0.3) < 4 * math.sqrt(0.3 * 0.7 / 400)
