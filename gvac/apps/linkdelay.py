@@ -82,12 +82,12 @@ class Quantiles:
         return 1e3 * self.total / self.n if self.n else None
 
     def quantile_ms(self, q: float) -> float | None:
-        """The bin (its middle) holding the q-quantile."""
+        """The bin (its middle; 0 for the first) holding the q-quantile."""
         if not self.n:
             return None
         k, seen = min(self.n - 1, int(q * self.n)), 0
         for i, c in enumerate(self.counts):
             seen += c
             if seen > k:
-                return 1e3 * (i + 0.5) * self.BIN_S
+                return 0.0 if i == 0 else 1e3 * (i + 0.5) * self.BIN_S
         return None
