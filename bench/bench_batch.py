@@ -21,10 +21,11 @@ import argparse
 import dataclasses
 import json
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
+
+from machine import cpu_name
 
 from gvac.apps import config
 from gvac.apps.batch_sim import Flight, simulate_batch
@@ -32,16 +33,6 @@ from gvac.apps.sim import simulate
 
 SIZES = (1, 100, 1000, 10000)
 SIM_S = {1: 4.0, 100: 2.0, 1000: 1.0, 10000: 0.3}     # simulated seconds per measurement
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def scalar_rate(scenario: str, repeats: int) -> float:

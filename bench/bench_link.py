@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from machine import cpu_name
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -37,16 +38,6 @@ LINKS = [   # (link, output, controller)
     ("loss=0.2,jitter=20ms", "torque", "tuned"),
     ("loss=0.2,jitter=20ms", "rates", "tuned-rates"),
 ]
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def fly(tmp: Path, name: str, link: str, output: str, controller: str, scenario: Path) -> dict:
@@ -123,7 +114,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=30.0, help="scenario duration [s] (settle 10 s)")
     ap.add_argument("--json", default=None, metavar="FILE")
-    ap.add_argument("--tries", type=int, default=500, help="command tries at 20 % loss (0: skip)")
+    ap.add_argument("--tries", type=int, default=500, help="command tries at 20 %% loss (0: skip)")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="gvac_bench_link_"))
     scen = tmp / "scenario.yaml"

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import socket
 import subprocess
@@ -41,6 +42,16 @@ class Sitl:
                "--stats-out", str(self.stats_path), *extra]
         self.log = open(self.log_path, "w")
         self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
+
+    def local_port(self) -> int:
+        """The SITL's own offboard port (it binds port 0 and says which in its log)."""
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            found = re.search(r"offboard link udp 127\.0\.0\.1:(\d+)", self.log_path.read_text())
+            if found:
+                return int(found.group(1))
+            time.sleep(0.05)
+        raise AssertionError("the SITL did not say its port")
 
     def alive(self) -> bool:
         return self.proc.poll() is None

@@ -2,7 +2,6 @@
 flight: over 100 000 hostile messages, no crash, nothing refused applied, the flight within
 its bounds, and every counter equal to what the fuzzer built."""
 import json
-import re
 import socket
 import subprocess
 import sys
@@ -17,16 +16,6 @@ COUNTED = ("malformed", "unknown_message", "wrong_target", "invalid_field", "reo
            "from_future", "bad_signature")
 
 
-def sitl_port(sitl) -> int:
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        found = re.search(r"offboard link udp 127\.0\.0\.1:(\d+)", sitl.log_path.read_text())
-        if found:
-            return int(found.group(1))
-        time.sleep(0.05)
-    raise AssertionError("the SITL did not say its port")
-
-
 def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=None, spread_s: float = 20.0):
     """Fly `paper` in real time while the fuzzer's datagrams (at least ``n_messages``
     messages) go to the SITL's offboard port in bursts, spread over ``spread_s``."""
@@ -36,7 +25,7 @@ def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=No
     scen = tmp_path / "short.yaml"
     scen.write_text(f"extends: paper\nduration_s: {spread_s + 4.0}\n")
     with Sitl(tmp_path, *sitl_args) as sitl:
-        port = sitl_port(sitl)
+        port = sitl.local_port()
         extra = ["--signing-key", str(key)] if key else []
         ctl = subprocess.Popen([sys.executable, "-m", "gvac", "offboard", "--connect", f"udpin:127.0.0.1:{sitl.port}",
                                 "--scenario", str(scen), "--out", str(tmp_path / "o"), *extra],

@@ -3,7 +3,6 @@ every link of a vehicle shares one timestamp table, an unsigned HEARTBEAT does n
 the telemetry, and an attacker on another port during a signed real-time flight changes
 nothing and receives nothing; the counters equal what it sent."""
 import json
-import re
 import socket
 import subprocess
 import sys
@@ -79,23 +78,13 @@ def test_our_own_frame_sent_back_is_refused():
     assert decoded(receiver(), cmd.pack(signer(sysid=1, compid=1))) == ["BAD_DATA"]
 
 
-def _sitl_port(sitl) -> int:
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        found = re.search(r"offboard link udp 127\.0\.0\.1:(\d+)", sitl.log_path.read_text())
-        if found:
-            return int(found.group(1))
-        time.sleep(0.05)
-    raise AssertionError("the SITL did not say its port")
-
-
 def test_an_attacker_during_a_signed_flight_changes_nothing(tmp_path):
     key = tmp_path / "key"
     key.write_text(KEY.hex())
     scen = tmp_path / "hover.yaml"
     scen.write_text("extends: hover\nduration_s: 10.0\nsettle_after_s: 6.0\n")
     with Sitl(tmp_path, "--signing-key", str(key), scenario="hover") as sitl:
-        port = _sitl_port(sitl)
+        port = sitl.local_port()
         ctl = subprocess.Popen([sys.executable, "-m", "gvac", "offboard", "--connect", f"udpin:127.0.0.1:{sitl.port}",
                                 "--signing-key", str(key), "--scenario", str(scen), "--out", str(tmp_path / "o")],
                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from flight_common.vehicle import VehicleParams
 
@@ -183,12 +182,7 @@ def load_campaign(path: str | Path) -> Campaign:
     src = str(path)
     if not path.is_file():
         raise ConfigError(f"{src}: no such campaign file")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{src}: not valid YAML: {str(e).splitlines()[0]}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{src}: top level: expected a mapping")
+    data = config.read_yaml(path)
     for k in data:
         if k not in TOP_KEYS:
             _fail(src, k, f"unknown key (allowed: {', '.join(TOP_KEYS)})")

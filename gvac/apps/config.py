@@ -96,7 +96,8 @@ def load_setup(args):
             load("scenario", args.scenario))
 
 
-def _read_yaml(path: Path) -> dict:
+def read_yaml(path: Path) -> dict:
+    """A YAML file's top-level mapping (ConfigError naming the file if it is not one)."""
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as e:
@@ -108,7 +109,7 @@ def _read_yaml(path: Path) -> dict:
 
 def _read_with_extends(kind: str, path: Path, seen: tuple) -> dict:
     """A file's mapping, merged over the preset it names with ``extends:`` (recursively)."""
-    data = _read_yaml(path)
+    data = read_yaml(path)
     base_name = data.pop("extends", None)
     if base_name is None:
         return data

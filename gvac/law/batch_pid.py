@@ -28,7 +28,7 @@ def _clip(v, lo, hi):
 class BatchPid:
     def __init__(self, params: Sequence[PidParams], models: Sequence[VehicleModel]):
         params, models = list(params), list(models)
-        self.n = n = len(params)
+        self.n = len(params)
         p0 = params[0]
         for p in params:
             if p.dt_max_s != p0.dt_max_s:
