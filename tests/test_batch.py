@@ -48,7 +48,7 @@ def test_feedforward_and_every_vehicle_cut_mode_equal_the_scalar_engine(vehicle,
     """Issue 12's law: rigid-body feed-forward (tuned-ff) and the three answers to a command
     the mixer cut (freeze, the default, is in the tests above); the numpy RK4 step here."""
     monkeypatch.setenv("GVAC_BATCH_JIT", "0")
-    names = ["tuned-ff"]
+    names = ["tuned-ff", "tuned-rates"]      # tuned-rates: its rate setpoints are in the log
     for mode in ("compensate", "ignore"):
         f = tmp_path / f"cut-{mode}.yaml"
         f.write_text(f"extends: tuned\ndefaults: {{vehicle_cut: {mode}}}\n")

@@ -158,3 +158,22 @@ def test_paper_on_the_plant_omega_n_alone_is_not_enough_floor_and_k0_make_it_tra
     assert max_err_after(res, "z") <= Z_BOUND_M
     for c in ("roll", "pitch", "yaw"):
         assert max_err_after(res, c) <= ANGLE_BOUND_RAD, c
+
+
+@pytest.mark.slow
+def test_rates_path_with_the_rate_loop_inverse_tracks_as_well_as_the_torque_path(vehicle, paper_tuned):
+    """`tuned-rates` on `paper` through PX4's rate PID (the SITL's loop, in process): with the
+    lead that inverts that loop (T = a/P, corner I/P) each attitude channel's max |e| after
+    settling is at most the torque path's (`tuned`, the law's second step closed by GVAC),
+    and at least 3× below the same lead without its high-pass (the plain T·ω̇ lead, which
+    ignores the rate loop's integrator)."""
+    rates = config.load("controller", "tuned-rates")
+    plain = dataclasses.replace(rates, **{c: dataclasses.replace(getattr(rates, c), rate_lead_corner_radps=0.0)
+                                          for c in ("roll", "pitch", "yaw")})
+    scen = config.load("scenario", "paper")
+    inv = simulate(vehicle, rates, scen, output="rates")
+    flat = simulate(vehicle, plain, scen, output="rates")
+    assert max_err_after(inv, "z") <= Z_BOUND_M
+    for c in ("roll", "pitch", "yaw"):
+        assert max_err_after(inv, c) <= max_err_after(paper_tuned, c), c
+        assert 3.0 * max_err_after(inv, c) <= max_err_after(flat, c), c

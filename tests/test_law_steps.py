@@ -68,13 +68,16 @@ def test_rates_path_integrates_no_second_step_for_the_attitude(tuned, model):
 
 
 def test_rate_setpoint_lead_uses_the_filter_rate_of_alphas_own_instant(model):
-    """Setpoint = clip(α_k + T·ẋ_c(t_k)): ẋ_c of the same instant as α, which is the filter
-    fed with α_0 … α_{k−1} (replayed here in a filter of its own)."""
+    """Setpoint = clip(W⁻¹α_k + T·HP(ω̇_α)): ω̇_α from ẋ_c of the same instant as α, which is
+    the filter fed with α_0 … α_{k−1} (replayed here in a filter of its own), and the
+    high-pass s/(s + c) replayed here by its exact discretisation."""
     p = config.load("controller", "tuned-rates")
     ctrl = QuadrotorController(p, model, output="rates")
     replay = CommandFilter(p.roll.omega_n, p.roll.eta, p.roll.alpha_limit)
+    chp = (p.roll, p.pitch, p.yaw)
     dt = 0.004
     alpha_prev = 0.0
+    low = [0.0, 0.0, 0.0]
     for k in range(30):
         st = state(dt * k, omega=(0.3 * math.sin(k), -0.2, 0.1))
         cmd, s = ctrl.update(st, REF)
@@ -82,12 +85,41 @@ def test_rate_setpoint_lead_uses_the_filter_rate_of_alphas_own_instant(model):
             replay.step(alpha_prev, dt)
         alpha_prev = s.channels[1].alpha
         roll, pitch, _ = frames.quat_to_euler(st.q_ned_frd)
-        sp = [min(max(c.alpha + ch.rate_lead_s * f, -ch.alpha_limit), ch.alpha_limit)
-              for c, ch, f in zip(s.channels[1:], (p.roll, p.pitch, p.yaw),
-                                  (replay.x_c_dot, ctrl.channels[2].filter.x_c_dot,
-                                   ctrl.channels[3].filter.x_c_dot))]
-        expected = frames.euler_rates_to_body(roll, pitch, sp)
-        assert cmd.rates_frd_radps[0] == pytest.approx(expected[0], abs=1e-12), k
+        a = [min(max(c.alpha, -ch.alpha_limit), ch.alpha_limit) for c, ch in zip(s.channels[1:], chp)]
+        xc = (replay.x_c_dot, ctrl.channels[2].filter.x_c_dot, ctrl.channels[3].filter.x_c_dot)
+        w, dw = frames.euler_motion_to_body((roll, pitch, 0.0), a, xc)
+        for i, ch in enumerate(chp):
+            if k > 0:
+                low[i] = dw[i] + (low[i] - dw[i]) * math.exp(-ch.rate_lead_corner_radps * dt)
+            want = min(max(w[i] + ch.rate_lead_s * (dw[i] - low[i]), -ch.alpha_limit), ch.alpha_limit)
+            assert cmd.rates_frd_radps[i] == pytest.approx(want, abs=1e-12), (k, i)
+
+
+def test_rate_lead_inverts_px4s_rate_loop():
+    """For PX4's rate PID on a rigid axis, J·ω̇ = τ_max·(P·e + I∫e − D·ω̇), the closed loop is
+    ω/ω_sp = (P s + I)/(a s² + P s + I), a = J/τ_max + D; the lead T·s/(s + c)·ω̇_d with
+    T = a/P and c = I/P inverts it, so that ω = ω_d. Checked on that loop integrated here
+    (not the SITL's code): the tracking error of ω_d = sin(1.26 t) falls by more than 50×
+    against no lead and against the plain lead T·ω̇_d (values of tuned-rates, roll and yaw)."""
+    p = config.load("controller", "tuned-rates")
+    for j, tmax, kp, ki, kd, ch in ((0.03, 2.2627, 0.15, 0.2, 0.003, p.roll), (0.04, 0.256, 0.2, 0.1, 0.0, p.yaw)):
+        a = j / tmax + kd
+        assert ch.rate_lead_s == pytest.approx(a / kp, rel=1e-3)
+        assert ch.rate_lead_corner_radps == pytest.approx(ki / kp, rel=1e-3)
+        errs = []
+        for corner, lead in ((0.0, 0.0), (0.0, a / kp), (ki / kp, a / kp)):
+            h, om, integ, low, worst = 1e-4, 0.0, 0.0, 0.0, 0.0
+            for k in range(int(40.0 / h)):
+                t = k * h
+                wd, dwd = math.sin(1.26 * t), 1.26 * math.cos(1.26 * t)
+                low += -math.expm1(-corner * h) * (dwd - low)
+                e = wd + lead * (dwd - low) - om
+                integ += ki * e * h
+                om += h * (kp * e + integ) / a         # (J/τ_max + D)·ω̇ = P·e + I∫e
+                if t > 30.0:
+                    worst = max(worst, abs(wd - om))
+            errs.append(worst)
+        assert errs[2] < errs[0] / 50 and errs[2] < errs[1] / 50, errs
 
 
 def test_euler_rates_stay_bounded_at_the_gimbal_lock(tuned, model):

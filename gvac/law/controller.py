@@ -97,6 +97,7 @@ class QuadrotorController:
             c.reset()
         self.clock = StepClock(self.params.dt_max_s)
         self._held: tuple | None = None
+        self._lead_lp = [0.0, 0.0, 0.0]     # the lead's low-pass state per body axis [rad/s²]
 
     def start_from(self, state: VehicleState) -> None:
         """Reset, with each channel's command filter at the measured rate (x_c = x2, ẋ_c = 0),
@@ -145,8 +146,7 @@ class QuadrotorController:
         self._held = (u, u_sat, b_z, roll, pitch)
         st = (ch_z.status(u[0], u_sat[0], u[0] != u_sat[0]), ch_r.status(u[1], u_sat[1], u[1] != u_sat[1]),
               ch_p.status(u[2], u_sat[2], u[2] != u_sat[2]), ch_y.status(u[3], u_sat[3], u[3] != u_sat[3]))
-        body_rates = frames.euler_rates_to_body(roll, pitch, (
-            self._rate_setpoint(ch_r), self._rate_setpoint(ch_p), self._rate_setpoint(ch_y)))
+        body_rates = self._rate_setpoint(roll, pitch, dt)
         cmd = Command(state.time_s, u_sat[0], (u_sat[1], u_sat[2], u_sat[3]), body_rates)
         return cmd, ControllerStatus(t, delta, st, cut, self.clock.gaps_clamped)
 
@@ -187,13 +187,25 @@ class QuadrotorController:
             d_acc = frames.body_to_euler_rates(roll, pitch, d_acc, self._cos_min)
         return (b_z * (applied[0] - u[0]), *d_acc)
 
-    @staticmethod
-    def _rate_setpoint(ch: Channel) -> float:
-        """The Euler-rate setpoint of the rates output: α plus the lead term, with α and ẋ_c
-        of the same instant (the start of the step), limited."""
-        lim = ch.p.alpha_limit
-        a = ch.alpha + ch.p.rate_lead_s * ch.x_c_dot if ch.p.rate_lead_s else ch.alpha
-        return min(max(a, -lim), lim)
+    def _rate_setpoint(self, roll: float, pitch: float, dt: float) -> tuple[float, float, float]:
+        """The body-rate setpoint FRD [rad/s] of the rates output: the attitude channels' α
+        (each limited to its ``alpha_limit``, Euler rates of the start of the step) in body
+        rates, ω_α = W⁻¹α, plus a lead per body axis that inverts the autopilot's rate loop
+        (docs/law.md, "Rates output"): T·HP(ω̇_α), with ω̇_α = W⁻¹ẋ_c + (dW⁻¹/dt)α the body
+        acceleration of the filtered command, T = ``rate_lead_s`` and HP(s) = s/(s + c) a
+        high-pass at c = ``rate_lead_corner_radps`` (0: the plain lead T·ω̇_α). The sum is
+        limited per body axis to the same channel's ``alpha_limit``."""
+        chs = self.channels[1:]
+        alpha = tuple(min(max(c.alpha, -c.p.alpha_limit), c.p.alpha_limit) for c in chs)
+        w, dw = frames.euler_motion_to_body((roll, pitch, 0.0), alpha, tuple(c.x_c_dot for c in chs))
+        out = []
+        for i, c in enumerate(chs):
+            corner = c.p.rate_lead_corner_radps
+            if corner > 0.0 and dt > 0.0:             # ẏ = c(u − y) stepped exactly, the new u held
+                self._lead_lp[i] += -math.expm1(-corner * dt) * (dw[i] - self._lead_lp[i])
+            lim = c.p.alpha_limit
+            out.append(min(max(w[i] + c.p.rate_lead_s * (dw[i] - self._lead_lp[i]), -lim), lim))
+        return (out[0], out[1], out[2])
 
 
 def rigid_body_torque(roll: float, pitch: float, euler_rates, omega_frd, nu, inertia):

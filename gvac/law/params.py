@@ -77,8 +77,12 @@ class ChannelParams:
                              "(freeze and feed the excess into ζ̇2, as for the law's own clip) "
                              "or ignore")
     rate_lead_s: float = param(0.0, "s", 0.0, 10.0,
-                               doc="rates output: send α + rate_lead_s·ẋ_c, a lead for the "
-                                   "autopilot's rate-loop lag (0: α as it is)")
+                               doc="rates output (attitude channels, applied per body axis): "
+                                   "add rate_lead_s·HP(ω̇_α) to the body-rate setpoint W⁻¹α, a "
+                                   "lead for the autopilot's rate-loop lag (0: W⁻¹α as it is)")
+    rate_lead_corner_radps: float = param(0.0, "rad/s", 0.0, 1000.0,
+                                          doc="corner c of the lead's high-pass s/(s + c): the "
+                                              "autopilot's rate I/P (0: no high-pass)")
 
     def __post_init__(self):
         if self.vehicle_cut not in VEHICLE_CUTS:

@@ -1,19 +1,26 @@
 # GVAC for the rates output (SET_ATTITUDE_TARGET body rates + thrust, the path real
 # autopilots take). Only the law's first step is closed by GVAC for the attitude: its
-# virtual control α (an Euler-rate target) goes to the autopilot's rate loop, which makes
-# the torques. Two things differ from `tuned`:
+# virtual control α (an Euler-rate target) goes, as body rates, to the autopilot's rate
+# loop, which makes the torques. Two things differ from `tuned`:
 # - a stiffer first step (gain_v1 k0 = 20 /s): the rate loop, not the law's second step,
 #   is now the inner loop;
-# - a lead on the rate setpoint, α + T·ẋ_c, with T the time constant of PX4's default rate
-#   P loop on this vehicle, T = J / (MC_*RATE_P · τ_max): roll/pitch 0.03 / (0.15 · 2.263)
-#   = 0.088 s, yaw 0.04 / (0.2 · 0.256) = 0.78 s. Re-derive T for another vehicle or gains.
+# - a lead per body axis that inverts PX4's default rate PID on this vehicle
+#   (docs/law.md, "Rates output"). The loop J·ω̇ = τ_max·(P·e + I∫e − D·ω̇) gives
+#   ω/ω_sp = (P s + I)/(a s² + P s + I), a = J/τ_max + D, so ω_sp = ω_d + (a/P)·s/(s + I/P)·ω̇_d:
+#   rate_lead_s = a/P and rate_lead_corner_radps = I/P. Roll/pitch: τ_max = 2.263 N·m,
+#   a = 0.03/2.263 + 0.003 = 0.01626, P = 0.15, I = 0.2 → 0.1084 s, 1.333 rad/s. Yaw:
+#   τ_max = 0.256 N·m, a = 0.04/0.256 = 0.1563, P = 0.2, I = 0.1 → 0.7813 s, 0.5 rad/s.
+#   Re-derive both for another vehicle or other MC_*RATE_* gains.
 extends: tuned
 roll:
-  rate_lead_s: 0.09
+  rate_lead_s: 0.1084
+  rate_lead_corner_radps: 1.333
   gain_v1: {k0: 20.0, gmax: 30.0}
 pitch:
-  rate_lead_s: 0.09
+  rate_lead_s: 0.1084
+  rate_lead_corner_radps: 1.333
   gain_v1: {k0: 20.0, gmax: 30.0}
 yaw:
-  rate_lead_s: 0.8
+  rate_lead_s: 0.7813
+  rate_lead_corner_radps: 0.5
   gain_v1: {k0: 20.0, gmax: 30.0}
