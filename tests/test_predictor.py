@@ -173,7 +173,9 @@ def test_rates_path_prediction_equals_the_plant_under_the_px4_rate_loop():
 @pytest.mark.slow
 def test_latency_compensated_on_the_rates_path(vehicle):
     """The same on the rates path (thrust and body rates through the PX4 rate loop):
-    compensated, roll and yaw RMSE within 1.2× of `paper`'s; off, the altitude is lost."""
+    compensated, roll and yaw RMSE within 1.2× of `paper`'s; off, every attitude channel's
+    RMSE is above the compensated one. (Before the lead inverted the rate loop, `off` lost
+    the altitude here; with it, 10 ms uncompensated roughly doubles the attitude RMSE.)"""
     ctrl = config.load("controller", "tuned-rates")
     scen = {k: config.load("scenario", k) for k in ("paper", "latency")}
     runs = {(s, c): simulate(vehicle, dataclasses.replace(ctrl, delay_compensation=c), scen[s],
@@ -181,7 +183,8 @@ def test_latency_compensated_on_the_rates_path(vehicle):
             for s, c in (("paper", "auto"), ("latency", "auto"), ("latency", "off"))}
     for ch in ("roll", "yaw"):
         assert runs["latency", "auto"][ch]["rmse_after_settle"] <= 1.2 * runs["paper", "auto"][ch]["rmse_after_settle"]
-    assert runs["latency", "off"]["z"]["rmse_after_settle"] >= 10 * runs["paper", "auto"]["z"]["rmse_after_settle"]
+    for ch in ("roll", "pitch", "yaw"):
+        assert runs["latency", "off"][ch]["rmse_after_settle"] > runs["latency", "auto"][ch]["rmse_after_settle"]
 
 
 def test_a_take_over_starts_from_the_held_thrust():
