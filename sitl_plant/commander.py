@@ -176,6 +176,10 @@ class Commander:
             return self.takeoff(math.nan)
         return mavlink.MAV_RESULT_UNSUPPORTED
 
+    def takeoff_done(self) -> None:
+        """The take-off altitude reached: hold there (AUTO.LOITER)."""
+        self.set_mode(*LOITER)
+
     def land(self) -> int:
         self.set_mode(*LAND)
         return mavlink.MAV_RESULT_ACCEPTED

@@ -15,7 +15,6 @@ from mavlink_bridge.link import reset_parser
 from mavlink_bridge.messages import (
     InvalidMessage, Limits, bad_data_kind, decode_attitude_target, decode_torque_setpoint, is_unknown_id)
 
-from .endpoint import UdpEndpoint
 from .gcs import GCS_KINDS
 
 # taken without a target check and without effect (ground-station chatter)
@@ -56,12 +55,18 @@ class Counters:
 
 
 class Intake:
-    def __init__(self, counters: Counters, system_id: int, component_id: int, limits: Limits):
+    def __init__(self, counters: Counters, system_id: int, component_id: int, limits: Limits,
+                 attitude_target=None, torque_setpoint: bool = True):
+        """``attitude_target``: SET_ATTITUDE_TARGET's decoder, msg → setpoint (PX4's by
+        default); ``torque_setpoint``: whether SET_ACTUATOR_CONTROL_TARGET is taken (PX4 up to
+        v1.13; ArduPilot never: then it is ``unsupported``)."""
         self.count = counters
         self.system_id, self.component_id = system_id, component_id
         self.limits = limits
+        self.decode_attitude = attitude_target or (lambda msg: decode_attitude_target(msg, limits))
+        self.torque_setpoint = torque_setpoint
 
-    def parse(self, link: UdpEndpoint, data: bytes) -> list:
+    def parse(self, link, data: bytes) -> list:
         """The messages of one datagram that parsed and passed the signature check."""
         c = self.count
         c.rx_datagrams += 1
@@ -70,7 +75,7 @@ class Intake:
         except Exception:      # pymavlink raises a variety of errors on hostile bytes
             msgs = []
             c.malformed += 1
-        if reset_parser(link.mav):
+        if not link.stream and reset_parser(link.mav):     # a datagram is parsed on its own
             c.malformed += 1
         good = []
         for msg in msgs:
@@ -105,10 +110,12 @@ class Intake:
             return "command", msg
         if kind in GCS_KINDS:
             return "gcs", msg
-        if kind == "SET_ACTUATOR_CONTROL_TARGET":
-            decode, stamp_us = decode_torque_setpoint, msg.time_usec
+        if kind == "SET_MODE":
+            return "set_mode", msg
+        if kind == "SET_ACTUATOR_CONTROL_TARGET" and self.torque_setpoint:
+            decode, stamp_us = (lambda m: decode_torque_setpoint(m, self.limits)), msg.time_usec
         elif kind == "SET_ATTITUDE_TARGET":
-            decode, stamp_us = decode_attitude_target, msg.time_boot_ms * 1000
+            decode, stamp_us = self.decode_attitude, msg.time_boot_ms * 1000
         elif is_unknown_id(msg):
             self.count.unknown_message += 1
             return "rejected", None
@@ -116,7 +123,7 @@ class Intake:
             self.count.unsupported += 1
             return "unsupported", None
         try:
-            sp = decode(msg, self.limits)
+            sp = decode(msg)
         except InvalidMessage as e:
             self.count.invalid_field += 1
             return "rejected", str(e)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from flight_common.px4_loops import PositionController, Px4Gains, RateLoop, attitude_rate_setpoint
 from flight_common.types import RateSetpoint, TorqueSetpoint
 
-from .commander import LAND, LOITER, TAKEOFF, Commander
+from .commander import LAND, TAKEOFF, Commander
 from .plant import Plant
 
 TAKEOFF_DONE_M = 0.1      # within this of the take-off altitude: hold
@@ -88,7 +88,7 @@ class OnboardLoops:
         elif c.mode == TAKEOFF:
             vz = -min(self.gains.takeoff_speed_mps, max(0.3, s.p_ned_m[2] - c.hold_sp[2]))
             if s.p_ned_m[2] - c.hold_sp[2] < TAKEOFF_DONE_M:
-                c.set_mode(*LOITER)
+                c.takeoff_done()
                 self._sync()
                 vz = None
         thrust, q_sp = self.pos_ctrl.update(s.p_ned_m, s.v_ned_mps, c.hold_sp, c.hold_yaw, dt, vz)

@@ -14,6 +14,8 @@ from dataclasses import dataclass, replace
 from mavlink_bridge.link import mavlink2 as mavlink
 
 REAL32, INT32 = mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
+INT8, INT16 = mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16
+INTEGER = frozenset({INT8, INT16, INT32})
 
 
 def int_to_wire(v: int) -> float:
@@ -62,9 +64,17 @@ def _setting(commander, field: str):
 
 
 class Params:
-    """The table: ``defs`` in index order, PX4 names; ``set`` validates and applies."""
+    """The table: ``defs`` in index order; ``set`` validates and applies. Integers travel
+    bytewise (PX4) or C-cast (``c_cast``: the value as a float, as ArduPilot sends them)."""
 
-    def __init__(self, commander, onboard, system_id: int):
+    def __init__(self, defs: list[ParamDef], c_cast: bool = False):
+        self.defs = defs
+        self.c_cast = c_cast
+        self.index = {d.name: i for i, d in enumerate(defs)}
+
+    @classmethod
+    def px4(cls, commander, onboard, system_id: int) -> "Params":
+        """PX4's names, bound to the commander's settings and the onboard loops' gains."""
         deg = math.pi / 180.0
         defs = [
             ParamDef("COM_OF_LOSS_T", REAL32, 0.0, 60.0, *_setting(commander, "loss_timeout_s")),
@@ -87,8 +97,7 @@ class Params:
                                 ("MPC_TKO_SPEED", "takeoff_speed_mps", 5.0)):
             defs.append(ParamDef(name, REAL32, 0.0, hi, *_gain(onboard, field)))
         defs.append(ParamDef("MPC_TILTMAX_AIR", REAL32, 20.0, 89.0, *_gain(onboard, "tilt_max_rad", None, deg)))
-        self.defs = defs
-        self.index = {d.name: i for i, d in enumerate(defs)}
+        return cls(defs)
 
     def __len__(self) -> int:
         return len(self.defs)
@@ -96,7 +105,9 @@ class Params:
     def wire_value(self, i: int) -> float:
         d = self.defs[i]
         v = d.get()
-        return int_to_wire(int(v)) if d.ptype == INT32 else float(v)
+        if d.ptype not in INTEGER:
+            return float(v)
+        return float(int(round(v))) if self.c_cast else int_to_wire(int(round(v)))
 
     def value_msg(self, mav, i: int):
         d = self.defs[i]
@@ -115,7 +126,12 @@ class Params:
             raise ParamError(f"{name} is read-only here")
         if ptype != d.ptype:
             raise ParamError(f"{name} is type {d.ptype}, PARAM_SET says {ptype}")
-        value = wire_to_int(wire_value) if d.ptype == INT32 else wire_value
+        if d.ptype not in INTEGER:
+            value = wire_value
+        elif self.c_cast:
+            value = float(round(wire_value)) if math.isfinite(wire_value) else math.nan
+        else:
+            value = wire_to_int(wire_value)
         if not (math.isfinite(value) and d.lo <= value <= d.hi):
             raise ParamError(f"{name} = {value} outside [{d.lo}, {d.hi}]")
         d.set(float(value))

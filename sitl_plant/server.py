@@ -1,4 +1,5 @@
-"""The SITL's MAVLink server: the plant behaves like a PX4 SITL vehicle on the wire (SPEC §6).
+"""The SITL's MAVLink server: the plant behaves like a PX4 SITL vehicle on the wire (SPEC §6),
+or, with ``autopilot="ardupilot"``, like ArduCopter's SITL (``ardupilot``, ``ardu_loops``).
 
 One thread, one loop, composed of PX4's seams:
 - ``commander``: arming, modes, failsafe, land detector (pure, sim time);
@@ -6,7 +7,9 @@ One thread, one loop, composed of PX4's seams:
 - ``streams``: which telemetry goes out when, and its encoding;
 - ``intake``: every datagram parsed, validated and counted; only what passes is applied;
 - ``clock``: lockstep or real-time pacing, and the latency bookkeeping;
-- ``endpoint``: the UDP sockets (offboard link and ground-station link).
+- ``endpoint``: the sockets: PX4, UDP offboard and ground-station links; ArduPilot, TCP
+  SERIAL1 (5762, the companion computer's, with the offboard streams), TCP SERIAL0 (5760)
+  and UDP out to a ground station (14550), as ``sim_vehicle.py`` gives them.
 
 Each physics step: the onboard loops pick what drives the mixer, the plant steps, the
 commander runs (offboard loss → hold → land, landing detection, auto-disarm), then the
@@ -16,7 +19,6 @@ from __future__ import annotations
 
 import gc
 import json
-import math
 import select
 import time
 from dataclasses import dataclass
@@ -27,14 +29,17 @@ from mavlink_bridge.link import mavlink2 as mavlink, signed
 from mavlink_bridge.messages import Limits
 
 from .clock import Pacer, SampleBook
-from .commander import Commander, CommanderSettings, InvalidCommand
-from .endpoint import UdpEndpoint
+from .commander import Commander, CommanderSettings
+from .commands import CommandHandling
+from . import ardupilot
+from .ardu_loops import ArduOnboard
+from .endpoint import TcpEndpoint, UdpEndpoint
 from .intake import Counters, Intake
 from .onboard import OnboardLoops
 from .plant import Plant
 from .gcs import GroundProtocols
 from .params import Params
-from .streams import GCS_STREAMS, OFFBOARD_STREAMS, REQUESTABLE, SAMPLE_ID, Telemetry, set_interval
+from .streams import GCS_STREAMS, OFFBOARD_STREAMS, SAMPLE_ID, Telemetry
 
 
 @dataclass
@@ -54,6 +59,9 @@ class SitlOptions:
     disarm_after_land_s: float = 2.0     # PX4 COM_DISARM_LAND
     stream_live_s: float = 0.5           # a setpoint this recent makes the stream "live"
     home: tuple[float, float, float] = (47.397742, 8.545594, 488.0)   # PX4 SITL's default
+    autopilot: str = "px4"               # or "ardupilot"
+    serial0_port: int = 5760             # ArduPilot: TCP SERIAL0 (a ground station)
+    serial1_port: int = 5762             # ArduPilot: TCP SERIAL1 (the companion computer)
     signing_key: bytes | None = None
     stats_out: Path | None = None
     max_sim_time_s: float | None = None
@@ -67,7 +75,7 @@ class SitlOptions:
 LATCH_MATCHES = 3          # sample-stamped setpoints in a row that make a sender's stamps trusted
 
 
-class SitlServer:
+class SitlServer(CommandHandling):
     def __init__(self, plant: Plant, options: SitlOptions, gains: Px4Gains = Px4Gains(),
                  log=print):
         self.plant = plant
@@ -78,21 +86,34 @@ class SitlServer:
         v = plant.vehicle
         limits = Limits(v.thrust_max_n, v.torque_max_nm)
         stamps: dict = {}       # one signing timestamp table for every link: no cross-link replay
-        self.links = [UdpEndpoint("offboard", options.offboard_local_port, options.offboard_remote,
-                                  OFFBOARD_STREAMS, options.system_id, options.component_id,
-                                  self.phys_hz, options.signing_key, 0, stamps)]
+        ids = (options.system_id, options.component_id, self.phys_hz, options.signing_key)
+        self.ardupilot = options.autopilot == "ardupilot"
+        if options.autopilot not in ("px4", "ardupilot"):
+            raise ValueError(f"autopilot must be px4 or ardupilot, got {options.autopilot!r}")
+        if self.ardupilot:
+            self.links = [TcpEndpoint("serial1", options.serial1_port, OFFBOARD_STREAMS, *ids, 0, stamps),
+                          TcpEndpoint("serial0", options.serial0_port, GCS_STREAMS, *ids, 1, stamps)]
+        else:
+            self.links = [UdpEndpoint("offboard", options.offboard_local_port, options.offboard_remote,
+                                      OFFBOARD_STREAMS, *ids, 0, stamps)]
         if options.gcs_remote is not None:
             self.links.append(UdpEndpoint("gcs", options.gcs_local_port, options.gcs_remote,
-                                          GCS_STREAMS, options.system_id, options.component_id,
-                                          self.phys_hz, options.signing_key, 1, stamps))
-        self.commander = Commander(options.commander_settings(), now=lambda: plant.t,
-                                   where=plant.true_state, text=self.statustext,
-                                   announce=self._announce)
-        self.onboard = OnboardLoops(plant, gains, self.commander)
-        self.telemetry = Telemetry(plant, self.commander, self.onboard, options.home, limits)
+                                          GCS_STREAMS, *ids, len(self.links), stamps))
+        hooks = dict(now=lambda: plant.t, where=plant.true_state, text=self.statustext, announce=self._announce)
         self.count = Counters()
-        self.intake = Intake(self.count, options.system_id, options.component_id, limits)
-        self.params = Params(self.commander, self.onboard, options.system_id)
+        if self.ardupilot:
+            self.commander = ardupilot.ArduCommander(options.commander_settings(), ardupilot.ArduSettings(), **hooks)
+            self.onboard = ArduOnboard(plant, gains, self.commander)
+            self.params = Params(ardupilot.param_defs(self.commander, options.system_id), c_cast=True)
+            decode = lambda msg: ardupilot.decode_target(msg, self.commander.ardu)   # noqa: E731
+            self.intake = Intake(self.count, options.system_id, options.component_id, limits,
+                                 attitude_target=decode, torque_setpoint=False)
+        else:
+            self.commander = Commander(options.commander_settings(), **hooks)
+            self.onboard = OnboardLoops(plant, gains, self.commander)
+            self.params = Params.px4(self.commander, self.onboard, options.system_id)
+            self.intake = Intake(self.count, options.system_id, options.component_id, limits)
+        self.telemetry = Telemetry(plant, self.commander, self.onboard, options.home, limits)
         self.gcs = GroundProtocols(self.params, self.count, self.log)
         self.samples = SampleBook()
         self.pacer = Pacer(self, options.lockstep, options.lockstep_wait_s, options.lockstep_spin_s,
@@ -177,30 +198,29 @@ class SitlServer:
             link.flush()
 
     # ------------------------------------------------------------------ incoming
-    def read_one(self, link: UdpEndpoint) -> bool:
-        """Handle one waiting datagram of ``link`` (and send its replies); False if none."""
-        try:
-            data, addr = link.sock.recvfrom(65535)
-        except OSError:            # BlockingIOError: nothing waiting; others: nothing usable
+    def read_one(self, link, sock=None) -> bool:
+        """Handle one waiting datagram (or TCP read) of ``link`` on ``sock`` (its data socket
+        by default) and send its replies; False if nothing was read."""
+        got = link.receive(sock if sock is not None else link.sockets()[-1])
+        if got is None:
             return False
-        self.on_datagram(link, data, addr)
+        self.on_datagram(link, *got)
         link.flush()               # ACKs and replies at once
         return True
 
     def poll(self, timeout: float) -> None:
         self.flush()               # what is queued goes out before we wait
-        socks = [link.sock for link in self.links]
+        owner = {s: link for link in self.links for s in link.sockets()}
         try:
-            ready, _, _ = select.select(socks, [], [], max(0.0, timeout))
+            ready, _, _ = select.select(list(owner), [], [], max(0.0, timeout))
         except InterruptedError:
             return
         for s in ready:
-            link = next(lnk for lnk in self.links if lnk.sock is s)
-            for _ in range(256):
-                if not self.read_one(link):
+            for _ in range(256 if owner[s].stream is False else 1):
+                if not self.read_one(owner[s], s):
                     break
 
-    def on_datagram(self, link: UdpEndpoint, data: bytes, addr) -> None:
+    def on_datagram(self, link, data: bytes, addr) -> None:
         peer = False
         for msg in self.intake.parse(link, data):
             if self.on_message(link, msg) and msg.get_type() == "HEARTBEAT":
@@ -213,9 +233,11 @@ class SitlServer:
                     self.count.peer_refused += 1
         if peer:
             link.remote = addr
+            if self.ardupilot:
+                self.commander.heartbeat_from_peer()
         self.report_rejects()
 
-    def on_message(self, link: UdpEndpoint, msg) -> bool:
+    def on_message(self, link, msg) -> bool:
         """Handle one parsed message; False if it was rejected (counted)."""
         verdict, payload = self.intake.classify(msg)
         if verdict in ("ignored", "unsupported"):
@@ -226,6 +248,8 @@ class SitlServer:
             return self.on_setpoint(*payload, (msg.get_srcSystem(), msg.get_srcComponent()))
         if verdict == "gcs":
             return self.gcs.handle(link, msg)
+        if verdict == "set_mode":
+            return self.on_set_mode(link, msg)
         if verdict == "timesync":
             self.on_timesync(link, payload)
             return True
@@ -279,7 +303,7 @@ class SitlServer:
             c.setpoints_not_offboard += 1
         return True
 
-    def on_timesync(self, link: UdpEndpoint, msg) -> None:
+    def on_timesync(self, link, msg) -> None:
         """As PX4: a request (tc1 = 0) is answered with tc1 = this vehicle's time [ns] (sim
         time since boot, the clock of every stamp it sends) and the request's ts1; answers
         to requests of ours (tc1 ≠ 0) do not arise, since this SITL sends none."""
@@ -299,68 +323,6 @@ class SitlServer:
                             f"unk {c.unknown_message} tgt {c.wrong_target} val {c.invalid_field}")
             self._last_reject_report = (now, n)
 
-    # ------------------------------------------------------------------ commands
-    def ack(self, link: UdpEndpoint, command: int, result: int) -> None:
-        link.send(link.mav.command_ack_encode(command, result, 0, 0, 0, 0))
-
-    def on_command(self, link: UdpEndpoint, msg) -> bool:
-        """A COMMAND_LONG or COMMAND_INT: ACK with its result (replies after the ACK, as PX4);
-        False if a field was invalid (counted)."""
-        cmd = msg.command
-        if msg.get_type() == "COMMAND_INT":
-            p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
-        else:
-            p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
-        cmdr = self.commander
-        handler = {
-            mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self.cmd_arm,
-            mavlink.MAV_CMD_DO_SET_MODE: lambda p: cmdr.request_mode(p[0], p[1], p[2]),
-            mavlink.MAV_CMD_NAV_LAND: lambda p: cmdr.land(),
-            mavlink.MAV_CMD_NAV_TAKEOFF: lambda p: cmdr.takeoff(p[6]),
-            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: lambda p: self.cmd_message_interval(link, p),
-            mavlink.MAV_CMD_REQUEST_MESSAGE: lambda p: self.cmd_request_message(link, p),
-            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self.cmd_request_message(
-                link, [float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)]),
-        }.get(cmd)
-        if handler is None:
-            self.ack(link, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
-            return True
-        self._after_ack = []
-        try:
-            result, valid = handler(p), True
-        except InvalidCommand as e:    # a NaN, Inf or impossible value
-            self.count.invalid_field += 1
-            self.log(f"[sitl] command {cmd} dropped: {e}")
-            result, valid = mavlink.MAV_RESULT_DENIED, False
-        self.ack(link, cmd, result)
-        for reply in self._after_ack:
-            link.send(reply)
-        return valid
-
-    def cmd_arm(self, p) -> int:
-        was_armed = self.commander.armed
-        result = self.commander.arm(p[0], p[1], self.plant.landed)
-        if self.commander.armed and not was_armed and not math.isfinite(self.plant.disturbance_t0):
-            self.plant.disturbance_t0 = self.t      # scenario time starts at the first arming
-        return result
-
-    def cmd_message_interval(self, link: UdpEndpoint, p) -> int:
-        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
-            raise InvalidCommand(f"message {p[0]}, interval {p[1]} µs: not finite")
-        result, warning = set_interval(link.schedule, int(p[0]), p[1], self.phys_hz, self.plant.steps)
-        if warning:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, warning)
-        return result
-
-    def cmd_request_message(self, link: UdpEndpoint, p) -> int:
-        mid = p[0]
-        if not math.isfinite(mid):
-            raise InvalidCommand(f"message id {mid}: not finite")
-        if int(mid) not in REQUESTABLE:
-            return mavlink.MAV_RESULT_DENIED
-        self._after_ack.extend(self.telemetry.messages(link.mav, int(mid)))     # ACK first, as PX4
-        return mavlink.MAV_RESULT_ACCEPTED
-
     # ------------------------------------------------------------------ flight
     def physics_step(self) -> None:
         self.onboard.control(self.setpoint)
@@ -371,9 +333,13 @@ class SitlServer:
         return self.stop or (self.opt.max_sim_time_s is not None and self.t >= self.opt.max_sim_time_s)
 
     def run(self) -> None:
-        self.say(f"[sitl] {'lockstep' if self.opt.lockstep else 'real time'}, physics "
-                 f"{self.phys_hz:.0f} Hz; offboard link udp 127.0.0.1:{self.links[0].sock.getsockname()[1]}"
-                 f" → {self.opt.offboard_remote[0]}:{self.opt.offboard_remote[1]}")
+        head = f"[sitl] {'lockstep' if self.opt.lockstep else 'real time'}, physics {self.phys_hz:.0f} Hz; "
+        if self.ardupilot:
+            self.say(head + f"ArduCopter; offboard link tcp 127.0.0.1:{self.links[0].local_port()} (SERIAL1), "
+                     f"tcp 127.0.0.1:{self.links[1].local_port()} (SERIAL0)")
+        else:
+            self.say(head + f"offboard link udp 127.0.0.1:{self.links[0].local_port()}"
+                     f" → {self.opt.offboard_remote[0]}:{self.opt.offboard_remote[1]}")
         self.send_heartbeats()
         # a real-time loop: move what exists now out of the collector's way, collect rarely
         gc.freeze()

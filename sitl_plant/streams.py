@@ -8,6 +8,7 @@ from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import Limits, encode_actuator_outputs, encode_state, px4_custom_mode, thrust_to_pwm
 
+from . import ardupilot
 from .commander import Commander
 from .dynamics import derivative, rotor_wrench
 from .plant import Plant
@@ -165,6 +166,8 @@ class Telemetry:
 
     def heartbeat(self, mav):
         c = self.commander
+        if isinstance(c, ardupilot.ArduCommander):
+            return ardupilot.heartbeat(mav, c)
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if c.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
@@ -246,6 +249,8 @@ class Telemetry:
         if mid == mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
             return [encode_actuator_outputs(mav, p.t, p.motor_cmd, p.vehicle.motor_thrust_max_n,
                                             self.commander.armed)]
+        if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION and isinstance(self.commander, ardupilot.ArduCommander):
+            return [ardupilot.autopilot_version(mav)]
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET

@@ -121,7 +121,8 @@ def cmd_sitl(args) -> int:
                        loss_timeout_s=args.loss_timeout, failsafe_hold_s=args.failsafe_hold, signing_key=_signing_key(args.signing_key),
                        stats_out=Path(args.stats_out) if args.stats_out else None,
                        max_sim_time_s=args.max_time, verbose=args.verbose,
-                       lockstep_spin_s=args.spin_ms / 1000.0)
+                       lockstep_spin_s=args.spin_ms / 1000.0, autopilot=args.autopilot,
+                       serial0_port=args.serial0_port, serial1_port=args.serial1_port)
     try:
         server = SitlServer(plant, opts)
     except OSError as e:
@@ -228,7 +229,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "the SITL's PX4-style rate loop")
     p.set_defaults(func=cmd_sim)
 
-    p = sub.add_parser("sitl", help="run the SITL plant as a PX4-like MAVLink vehicle (until stopped)")
+    p = sub.add_parser("sitl", help="run the SITL plant as a PX4-like (or ArduCopter-like) MAVLink vehicle "
+                       "(until stopped)")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                   help="the personality on the wire (default px4; ardupilot: ArduCopter 4.5 over TCP "
+                        "5760/5762 and UDP to --gcs, as sim_vehicle.py gives them)")
+    p.add_argument("--serial0-port", type=int, default=5760, metavar="PORT",
+                   help="ardupilot: TCP SERIAL0 (a ground station; 0: any)")
+    p.add_argument("--serial1-port", type=int, default=5762, metavar="PORT",
+                   help="ardupilot: TCP SERIAL1 (the companion computer: gvac offboard; 0: any)")
     p.add_argument("--scenario", default="paper", help="disturbances, noise, mismatch and seed of this scenario")
     p.add_argument("--vehicle", default="default")
     p.add_argument("--physics-rate", type=float, default=None, metavar="HZ")

@@ -1,0 +1,135 @@
+"""The ArduPilot personality's loops: ArduCopter's attitude controller flying GUIDED attitude
+targets, reduced to what this vehicle needs (docs/ardupilot.md says what is left out).
+
+- Body rates (attitude ignored), as AC_AttitudeControl::input_rate_bf_roll_pitch_yaw with
+  ATC_RATE_FF_ENAB = 1: the rate is shaped by the acceleration limits ATC_ACCEL_*_MAX, the
+  attitude target is integrated from the shaped rate, and the rate loop's target is the
+  shaped rate plus ATC_ANG_*_P times the attitude error (the sqrt controller's linear
+  region); with the feed-forward off the target is integrated from the input and the rate
+  feed-forward is zero.
+- A quaternion: the target is the quaternion, the feed-forward the given body rates.
+- Rate PID with ArduCopter's ATC_RAT_* gains (normalised torque × the vehicle's maximum, D on
+  the measured rate, the integrator within ±IMAX).
+- Thrust as thrust (GUID_OPTIONS bit 3): throttle × the angle boost of ATC_ANGLE_BOOST,
+  1/clamp(cos(target tilt), 0.1, 1), and the inverted-flight factor clamp(10 cos(tilt), 0, 1)
+  (AC_AttitudeControl_Multi::get_throttle_boosted); else a climb rate flown by a vertical
+  velocity PI (PSC_VELZ_P) with the same boost.
+- GUID_TIMEOUT: no target for that long, and the vehicle levels (identity attitude target,
+  as ModeGuided's attitude_quat.initialise()), rates zero, climb rate zero, in GUIDED.
+The other modes (hold, take-off, land, RTL) fly the PX4 personality's position cascade.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from flight_common import frames
+from flight_common.px4_loops import Px4Gains, RateController
+
+from .ardupilot import ArduTarget
+from .onboard import OnboardLoops
+
+LEVEL = ArduTarget(0.0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False)
+
+
+def _rotvec_quat(v) -> tuple:
+    """The rotation by the vector ``v`` [rad] as a quaternion (axis-angle)."""
+    a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if a < 1e-12:
+        return (1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2])
+    s = math.sin(0.5 * a) / a
+    return (math.cos(0.5 * a), v[0] * s, v[1] * s, v[2] * s)
+
+
+class ArduAttitudeControl:
+    def __init__(self, commander, vehicle):
+        self.c = commander
+        self.v = vehicle
+        self.torque_max = vehicle.torque_max_nm
+        self.pid = RateController(self._gains())
+        self.target = (1.0, 0.0, 0.0, 0.0)
+        self.ang_vel = (0.0, 0.0, 0.0)          # the shaped body-rate target [rad/s]
+        self.z_int = 0.0
+
+    def _gains(self) -> Px4Gains:
+        a = self.c.ardu
+        return replace(Px4Gains(), rate_p=a.rat_p, rate_i=a.rat_i, rate_d=a.rat_d, rate_int_lim=a.rat_imax)
+
+    def follow(self, q) -> None:
+        """Outside angle control the target follows the vehicle (a bumpless entry)."""
+        self.target, self.ang_vel = q, (0.0, 0.0, 0.0)
+        self.z_int = 0.0
+
+    def run(self, t: ArduTarget, q, omega, v_ned, dt: float, landed: bool):
+        """Thrust [N] and body torques FRD [N·m] for target ``t`` at attitude ``q``."""
+        a = self.c.ardu
+        self.pid.g = self._gains()
+        if t.q_ned_frd is None:
+            if a.rate_ff:
+                self.ang_vel = tuple(min(max(r, w - m * dt), w + m * dt) if m > 0.0 else r
+                                     for r, w, m in zip(t.rates_frd_radps, self.ang_vel, a.accel_max))
+                step = self.ang_vel
+            else:
+                self.ang_vel, step = (0.0, 0.0, 0.0), t.rates_frd_radps
+        else:
+            self.target, self.ang_vel, step = frames.quat_normalize(t.q_ned_frd), t.rates_frd_radps, None
+        qe = frames.quat_multiply(frames.quat_conjugate(q), self.target)
+        sgn = 1.0 if qe[0] >= 0.0 else -1.0
+        err = (2.0 * sgn * qe[1], 2.0 * sgn * qe[2], 2.0 * sgn * qe[3])
+        ff = _rotate(qe, self.ang_vel)              # the target's rate in the body frame
+        rate_sp = tuple(p * e + f for p, e, f in zip(a.ang_p, err, ff))
+        if step is not None:                        # the target moves on by the shaped rate
+            self.target = frames.quat_normalize(frames.quat_multiply(
+                self.target, _rotvec_quat(tuple(w * dt for w in step))))
+        u = self.pid.update(rate_sp, omega, dt, landed=landed)
+        torque = frames.denormalize_torque(u, self.torque_max)
+        return self._thrust(t, q, v_ned, dt), torque, rate_sp
+
+    def _thrust(self, t: ArduTarget, q, v_ned, dt: float) -> float:
+        a, v = self.c.ardu, self.v
+        rq = frames.quat_to_rotmat(q)
+        rt = frames.quat_to_rotmat(self.target)
+        cos_tilt, cos_target = rq[2][2], rt[2][2]
+        boost = 1.0 / min(max(cos_target, 0.1), 1.0) if a.angle_boost else 1.0
+        inverted = min(max(10.0 * cos_tilt, 0.0), 1.0) if a.angle_boost else 1.0
+        if t.use_thrust:
+            throttle = t.value * inverted * boost
+            return min(max(throttle, 0.0), 1.0) * v.thrust_max_n
+        err = t.value - (-v_ned[2])                  # climb rate error [m/s, up]
+        self.z_int = min(max(self.z_int + a.velz_i * err * dt, -v.gravity_mps2), v.gravity_mps2)
+        acc = a.velz_p * err + self.z_int
+        thrust = v.mass_kg * (v.gravity_mps2 + acc) * inverted * boost
+        return min(max(thrust, 0.0), v.thrust_max_n)
+
+
+def _rotate(q, w) -> tuple:
+    """The vector ``w`` of q's frame in the frame q rotates from: R(q)·w."""
+    r = frames.quat_to_rotmat(q)
+    return tuple(r[i][0] * w[0] + r[i][1] * w[1] + r[i][2] * w[2] for i in range(3))
+
+
+class ArduOnboard(OnboardLoops):
+    def __init__(self, plant, gains: Px4Gains, commander):
+        super().__init__(plant, gains, commander)
+        self.att = ArduAttitudeControl(commander, plant.vehicle)
+
+    def control(self, setpoint) -> None:
+        c, p = self.commander, self.plant
+        if c.armed and c.offboard and isinstance(setpoint, ArduTarget):
+            self._sync()
+            if c.setpoint_rx_t is not None and p.t - c.setpoint_rx_t > c.ardu.guid_timeout_s:
+                setpoint = LEVEL
+            s = p.true_state()
+            thrust, torque, rates = self.att.run(setpoint, s.q_ned_frd, s.omega_frd_radps, s.v_ned_mps,
+                                                 p.dt, p.landed)
+            if p.landed and thrust < p.vehicle.mass_kg * p.vehicle.gravity_mps2 and not setpoint.use_thrust:
+                torque = (0.0, 0.0, 0.0)        # on the ground, no climb asked: spin, do not tip
+            p.command_wrench(thrust, torque)
+            self.applied_thrust, self.applied_rates = thrust, rates
+            self.applied_q = self.att.target
+            self._mixed = None
+            return
+        self.att.follow(p.true_state().q_ned_frd)
+        if self.gains.land_speed_mps != c.ardu.land_speed_mps:
+            self.set_gains(replace(self.gains, land_speed_mps=c.ardu.land_speed_mps))
+        super().control(None if isinstance(setpoint, ArduTarget) else setpoint)

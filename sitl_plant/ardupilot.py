@@ -1,0 +1,306 @@
+"""The SITL's ArduPilot personality (``gvac sitl --autopilot ardupilot``): ArduCopter on the
+wire, as its documentation and source describe it (ArduCopter 4.5; docs/ardupilot.md).
+
+What differs from the PX4 personality, and lives here:
+- HEARTBEAT autopilot MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = ArduCopter's mode number;
+  modes by MAV_CMD_DO_SET_MODE (param2) or the SET_MODE message (ACKed with command 11);
+- the commander (``ArduCommander``): arming in the modes ArduCopter arms in, GUIDED take-off
+  with MAV_CMD_NAV_TAKEOFF's param 7 as the altitude above home [m], auto-disarm after
+  DISARM_DELAY on the ground, GUIDED / GUIDED_NOGPS attitude targets, LAND, RTL;
+- SET_ATTITUDE_TARGET as ArduCopter reads it (``decode_target``): thrust is a climb rate
+  (0.5 = hold, 1 = WPNAV_SPEED_UP, 0 = −WPNAV_SPEED_DN) unless GUID_OPTIONS bit 3
+  (SetAttitudeTarget_ThrustAsThrust) is set; a quaternion not of unit length
+  (|‖q‖² − 1| ≥ 1e-3, Quaternion::is_unit_length) or an ignored thrust drops the message;
+  body rates count only with all three given (else only the yaw rate);
+- parameters under ArduPilot's names, integers C-cast (the value as a float; AUTOPILOT_VERSION
+  advertises PARAM_ENCODE_C_CAST).
+The loops that fly those targets are in ``ardu_loops``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.messages import InvalidMessage
+
+from .commander import LAND, LOITER, OFFBOARD, TAKEOFF, Commander, InvalidCommand
+from .params import INT8, INT16, INT32, REAL32, ParamDef
+
+STABILIZE, ACRO, ALT_HOLD, AUTO, GUIDED, LOITER_MODE, RTL, CIRCLE = 0, 1, 2, 3, 4, 5, 6, 7
+LAND_MODE, DRIFT, SPORT, POSHOLD, BRAKE, SMART_RTL, GUIDED_NOGPS = 9, 11, 13, 16, 17, 21, 20
+MODE_NAMES = {STABILIZE: "STABILIZE", ACRO: "ACRO", ALT_HOLD: "ALT_HOLD", AUTO: "AUTO", GUIDED: "GUIDED",
+              LOITER_MODE: "LOITER", RTL: "RTL", CIRCLE: "CIRCLE", LAND_MODE: "LAND", POSHOLD: "POSHOLD",
+              BRAKE: "BRAKE", GUIDED_NOGPS: "GUIDED_NOGPS"}
+GUIDED_MODES = (GUIDED, GUIDED_NOGPS)
+ARMABLE = (STABILIZE, ACRO, ALT_HOLD, GUIDED, LOITER_MODE, POSHOLD, BRAKE, GUIDED_NOGPS)
+# what the vehicle does in each mode here (no RC: the pilot modes hold where they are)
+BEHAVIOUR = {LAND_MODE: LAND, GUIDED: OFFBOARD, GUIDED_NOGPS: OFFBOARD}
+THRUST_AS_THRUST = 1 << 3          # GUID_OPTIONS bit 3: SetAttitudeTarget_ThrustAsThrust
+ARDUCOPTER_VERSION = (4 << 24) | (5 << 16) | (7 << 8) | 255     # 4.5.7, FIRMWARE_VERSION_TYPE_OFFICIAL
+RTL_REACHED_M = 0.5                # RTL: within this of home horizontally, land
+
+
+@dataclass(frozen=True)
+class ArduSettings:
+    """ArduCopter's parameters that this personality flies with (SI inside; the wire
+    units are ArduPilot's: cm/s, cdeg/s²)."""
+    guid_options: int = 0               # GUID_OPTIONS
+    guid_timeout_s: float = 3.0         # GUID_TIMEOUT
+    angle_boost: int = 1                # ATC_ANGLE_BOOST
+    speed_up_mps: float = 2.5           # WPNAV_SPEED_UP 250 cm/s
+    speed_dn_mps: float = 1.5           # WPNAV_SPEED_DN 150 cm/s
+    land_speed_mps: float = 0.5         # LAND_SPEED 50 cm/s
+    disarm_delay_s: float = 10.0        # DISARM_DELAY
+    rtl_alt_m: float = 15.0             # RTL_ALT 1500 cm
+    ang_p: tuple = (4.5, 4.5, 4.5)      # ATC_ANG_RLL_P, _PIT_P, _YAW_P
+    rat_p: tuple = (0.135, 0.135, 0.18)     # ATC_RAT_RLL_P, _PIT_P, _YAW_P
+    rat_i: tuple = (0.135, 0.135, 0.018)    # ATC_RAT_*_I
+    rat_d: tuple = (0.0036, 0.0036, 0.0)    # ATC_RAT_*_D
+    rat_imax: tuple = (0.5, 0.5, 0.5)       # ATC_RAT_*_IMAX
+    accel_max: tuple = (math.radians(1100.0), math.radians(1100.0), math.radians(270.0))  # ATC_ACCEL_*_MAX
+    rate_ff: int = 1                    # ATC_RATE_FF_ENAB
+    velz_p: float = 5.0                 # PSC_VELZ_P [1/s]
+    velz_i: float = 1.0                 # the vertical velocity integrator here [1/s²]
+    fs_gcs_enable: int = 0              # FS_GCS_ENABLE (0 off, 1 RTL, 5 LAND)
+    fs_gcs_timeout_s: float = 5.0       # FS_GCS_TIMEOUT
+
+
+class ArduTarget(NamedTuple):
+    """A SET_ATTITUDE_TARGET as ArduCopter keeps it: q (None: attitude ignored, fly the body
+    rates), body rates FRD [rad/s], and either a thrust (0..1) or a climb rate [m/s, up]."""
+    time_s: float
+    q_ned_frd: tuple | None
+    rates_frd_radps: tuple
+    value: float
+    use_thrust: bool
+
+
+def decode_target(msg, settings: ArduSettings) -> ArduTarget:
+    """SET_ATTITUDE_TARGET → ArduTarget, as GCS_MAVLINK_Copter handles it (InvalidMessage for
+    what ArduCopter drops: non-finite fields, thrust ignored, a non-unit quaternion)."""
+    vals = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust, *msg.q)
+    if not all(math.isfinite(v) for v in vals):
+        raise InvalidMessage("SET_ATTITUDE_TARGET: a field is not finite")
+    m = msg.type_mask
+    if m & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
+        raise InvalidMessage("SET_ATTITUDE_TARGET: thrust ignored (ArduCopter drops it)")
+    q = None
+    if not m & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+        n2 = sum(v * v for v in msg.q)
+        if abs(n2 - 1.0) >= 1e-3:
+            raise InvalidMessage(f"SET_ATTITUDE_TARGET.q not of unit length (|q|² = {n2:.4f})")
+        q = tuple(msg.q)
+    rate_bits = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                 | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE)
+    yaw_ignored = m & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+    if not m & rate_bits and not yaw_ignored:
+        rates = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)
+    else:
+        rates = (0.0, 0.0, 0.0 if yaw_ignored else msg.body_yaw_rate)
+    use_thrust = bool(settings.guid_options & THRUST_AS_THRUST)
+    if use_thrust:
+        value = min(max(msg.thrust, -1.0), 1.0)
+    else:
+        t = min(max(msg.thrust, 0.0), 1.0)
+        value = (t - 0.5) * 2.0 * (settings.speed_up_mps if t > 0.5 else settings.speed_dn_mps)
+    return ArduTarget(msg.time_boot_ms / 1000.0, q, rates, value, use_thrust)
+
+
+class ArduCommander(Commander):
+    """ArduCopter's modes over the PX4 commander's machinery: ``ardu_mode`` is the mode
+    reported; ``mode`` (the base class's) is what the vehicle does (BEHAVIOUR; hold otherwise).
+    In GUIDED an attitude target puts the vehicle in angle control (``angle_mode``) until the
+    mode changes; GUID_TIMEOUT is the loops' business (level, climb rate 0), not a failsafe."""
+
+    def __init__(self, settings, ardu: ArduSettings, now, where, text, announce):
+        super().__init__(settings, now, where, text, announce)
+        self.ardu = ardu
+        self.ardu_mode = STABILIZE          # ArduCopter boots in STABILIZE
+        self.angle_mode = False
+        self.armed_at: float | None = None
+        self.peer_heartbeat_t: float | None = None
+
+    @property
+    def offboard(self) -> bool:
+        return self.ardu_mode in GUIDED_MODES and self.angle_mode
+
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.ardu_mode, str(self.ardu_mode))
+
+    def setpoint_received(self) -> None:
+        super().setpoint_received()
+        if self.ardu_mode in GUIDED_MODES and self.armed and not self.angle_mode:
+            self.angle_mode = True
+            self.mode = OFFBOARD
+            self.mode_count += 1
+
+    def change_mode(self, mode: int) -> int:
+        """Enter ArduCopter mode ``mode`` (MAV_RESULT)."""
+        if mode not in MODE_NAMES:
+            return mavlink.MAV_RESULT_FAILED
+        if mode == self.ardu_mode:
+            return mavlink.MAV_RESULT_ACCEPTED
+        self.ardu_mode = mode
+        self.angle_mode = False
+        self._hold_here()                        # every mode starts where the vehicle is
+        if mode == RTL:                          # climb to RTL_ALT if below, go home, land
+            self.hold_sp = (0.0, 0.0, min(self.hold_sp[2], -self.ardu.rtl_alt_m))
+        self.mode, self.mode_count = BEHAVIOUR.get(mode, LOITER), self.mode_count + 1
+        self.text(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES[mode]}")
+        self.announce()
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def request_mode(self, base_mode: float, custom: float, _sub: float) -> int:
+        """MAV_CMD_DO_SET_MODE: param1 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 the mode."""
+        if not all(math.isfinite(v) for v in (base_mode, custom)):
+            raise InvalidCommand(f"mode ({base_mode}, {custom}) is not finite")
+        if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        return self.change_mode(int(custom))
+
+    def arm(self, value: float, force_magic: float, landed: bool) -> int:
+        if value == 1.0 and not self.armed and self.ardu_mode not in ARMABLE:
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, "Arm: Mode not armable")
+            return mavlink.MAV_RESULT_FAILED
+        was = self.armed
+        result = super().arm(value, force_magic, landed)
+        if self.armed and not was:
+            self.armed_at = self.now()
+            self.angle_mode = False
+            if self.ardu_mode in GUIDED_MODES:
+                self._hold_here()
+                self.mode = OFFBOARD
+        return result
+
+    def takeoff(self, alt_rel_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF in GUIDED: param 7 is the altitude above home [m]."""
+        if self.ardu_mode not in GUIDED_MODES or not self.armed:
+            return mavlink.MAV_RESULT_FAILED
+        if not (math.isfinite(alt_rel_m) and alt_rel_m > 0.0) or self.airborne_since_arm:
+            return mavlink.MAV_RESULT_FAILED
+        self.takeoff_alt_m = alt_rel_m
+        self._hold_here(z_ned_m=-alt_rel_m)
+        self.angle_mode = False
+        self.mode, self.mode_count = TAKEOFF, self.mode_count + 1
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def takeoff_done(self) -> None:
+        """The take-off altitude reached: GUIDED holds there."""
+        self.mode, self.mode_count = OFFBOARD, self.mode_count + 1
+
+    def update(self, landed: bool) -> None:
+        if not self.armed:
+            return
+        t = self.now()
+        if landed and not self.airborne_since_arm and self.mode != TAKEOFF and not self.angle_mode \
+                and self.armed_at is not None and t - self.armed_at >= self.ardu.disarm_delay_s:
+            self.disarm("Disarming motors")
+            return
+        if self.ardu_mode == RTL and self.mode == LOITER:
+            s = self.where()
+            if math.hypot(s.p_ned_m[0], s.p_ned_m[1]) < RTL_REACHED_M and abs(s.p_ned_m[2] - self.hold_sp[2]) < 0.5:
+                self.set_mode(*LAND)
+        a = self.ardu
+        if a.fs_gcs_enable in (1, 5) and self.peer_heartbeat_t is not None and not self.failsafe \
+                and t - self.peer_heartbeat_t > a.fs_gcs_timeout_s and not landed:
+            self.failsafe = True
+            self.failsafe_since = t
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe")
+            self.change_mode(RTL if a.fs_gcs_enable == 1 else LAND_MODE)
+        super_update_land(self, landed, t)
+
+    def heartbeat_from_peer(self) -> None:
+        self.peer_heartbeat_t = self.now()
+
+
+def super_update_land(c: Commander, landed: bool, t: float) -> None:
+    """The base commander's land detector and auto-disarm after a landing (no offboard loss:
+    ArduCopter has GUID_TIMEOUT instead)."""
+    if not landed:
+        if c.air_since is None:
+            c.air_since = t
+        elif t - c.air_since >= 1.0:
+            c.airborne_since_arm = True
+        c.landed_since = None
+    else:
+        c.air_since = None
+    if landed and c.airborne_since_arm:
+        if c.landed_since is None:
+            c.landed_since = t
+            c.text(mavlink.MAV_SEVERITY_INFO, "Land complete")
+        elif t - c.landed_since >= c.s.disarm_after_land_s:
+            c.disarm("Disarming motors")
+
+
+def heartbeat(mav, c: ArduCommander):
+    base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if c.ardu_mode in GUIDED_MODES or c.ardu_mode in (AUTO, RTL, LOITER_MODE):
+        base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    if c.armed:
+        base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    status = mavlink.MAV_STATE_CRITICAL if c.failsafe else (
+        mavlink.MAV_STATE_ACTIVE if c.armed else mavlink.MAV_STATE_STANDBY)
+    return mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base,
+                                c.ardu_mode, status)
+
+
+def _field(holder, name: str, index: int | None = None, scale: float = 1.0):
+    """(get, set) of ``holder.ardu.<name>`` [SI] in wire units (value / scale)."""
+    def get():
+        v = getattr(holder.ardu, name)
+        return (v[index] if index is not None else v) / scale
+
+    def set_(value):
+        cur = getattr(holder.ardu, name)
+        if index is not None:
+            t = list(cur)
+            t[index] = value * scale
+            new = tuple(t)
+        else:
+            new = type(cur)(value * scale) if isinstance(cur, int) else value * scale
+        holder.ardu = replace(holder.ardu, **{name: new})
+    return get, set_
+
+
+def param_defs(holder, system_id: int) -> list[ParamDef]:
+    """ArduCopter's parameters bound to ``holder.ardu`` (the commander's ArduSettings, which
+    the loops read at every step: a PARAM_SET is flown from the next physics step)."""
+    cm, cdeg = 0.01, math.radians(0.01)
+    defs = [
+        ParamDef("SYSID_THISMAV", INT16, 1, 255, lambda: system_id, None),
+        ParamDef("FRAME_CLASS", INT8, 0, 20, lambda: 1, None),         # quad
+        ParamDef("FRAME_TYPE", INT8, 0, 20, lambda: 1, None),          # X
+        ParamDef("GUID_OPTIONS", INT32, 0, 1023, *_field(holder, "guid_options")),
+        ParamDef("GUID_TIMEOUT", REAL32, 0.1, 5.0, *_field(holder, "guid_timeout_s")),
+        ParamDef("ATC_ANGLE_BOOST", INT8, 0, 1, *_field(holder, "angle_boost")),
+        ParamDef("ATC_RATE_FF_ENAB", INT8, 0, 1, *_field(holder, "rate_ff")),
+        ParamDef("WPNAV_SPEED_UP", REAL32, 10.0, 1000.0, *_field(holder, "speed_up_mps", None, cm)),
+        ParamDef("WPNAV_SPEED_DN", REAL32, 10.0, 500.0, *_field(holder, "speed_dn_mps", None, cm)),
+        ParamDef("LAND_SPEED", INT16, 30, 200, *_field(holder, "land_speed_mps", None, cm)),
+        ParamDef("DISARM_DELAY", INT8, 0, 127, *_field(holder, "disarm_delay_s")),
+        ParamDef("RTL_ALT", INT32, 30, 300000, *_field(holder, "rtl_alt_m", None, cm)),
+        ParamDef("PSC_VELZ_P", REAL32, 1.0, 8.0, *_field(holder, "velz_p")),
+        ParamDef("FS_GCS_ENABLE", INT8, 0, 7, *_field(holder, "fs_gcs_enable")),
+        ParamDef("FS_GCS_TIMEOUT", REAL32, 2.0, 120.0, *_field(holder, "fs_gcs_timeout_s")),
+    ]
+    for i, ax in enumerate(("RLL", "PIT", "YAW")):
+        defs.append(ParamDef(f"ATC_ANG_{ax}_P", REAL32, 0.0, 12.0, *_field(holder, "ang_p", i)))
+        for key, name, hi in (("P", "rat_p", 2.0), ("I", "rat_i", 2.0), ("D", "rat_d", 0.05),
+                              ("IMAX", "rat_imax", 1.0)):
+            defs.append(ParamDef(f"ATC_RAT_{ax}_{key}", REAL32, 0.0, hi, *_field(holder, name, i)))
+    for i, ax in enumerate(("R", "P", "Y")):
+        defs.append(ParamDef(f"ATC_ACCEL_{ax}_MAX", REAL32, 0.0, 180000.0, *_field(holder, "accel_max", i, cdeg)))
+    return defs
+
+
+def autopilot_version(mav):
+    caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+            | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+    return mav.autopilot_version_encode(caps, ARDUCOPTER_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                        0, 0, 0x4756414300000002, [0] * 18)
+
+
