@@ -104,7 +104,7 @@ class SampleBook:
 class Pacer:
     """Runs the server's loop in lockstep or real time (``server`` provides plant, links,
     samples, count, physics_step, send_streams, poll, read_one, flush, beacon,
-    heartbeat_if_silent and statustext)."""
+    heartbeat_if_silent, statustext and lockstep_now: whether to wait for setpoints now)."""
 
     def __init__(self, server, lockstep: bool, wait_s: float, spin_s: float, phys_hz: float):
         self.srv = server
@@ -130,7 +130,7 @@ class Pacer:
         step0 = 0
         plant = self.srv.plant
         while not should_stop():
-            if self.lockstep and not self.degraded:
+            if self.lockstep and not self.degraded and self.srv.lockstep_now():
                 self.lockstep_iteration()
                 wall0, step0 = time.perf_counter(), plant.steps
             else:

@@ -138,6 +138,12 @@ class SitlServer(CommandHandling):
     def time_ms(self) -> int:
         return int(round(self.plant.t * 1000.0))
 
+    def lockstep_now(self) -> bool:
+        """PX4: lockstep throughout. ArduPilot: only while GUIDED flies attitude targets; its own
+        modes (take-off, hold, land) run in real time, as ArduPilot's SITL runs, since no
+        setpoint answers their samples."""
+        return not self.ardupilot or self.commander.offboard
+
     def counting(self) -> bool:
         """Samples count for latency and misses while armed in OFFBOARD."""
         return self.commander.armed and self.commander.offboard

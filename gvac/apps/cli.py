@@ -152,7 +152,8 @@ def cmd_offboard(args) -> int:
                            signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog",
                            log_csv=out / "log.csv",
                            spin_s=args.spin_ms / 1000.0, command_deadline_s=args.command_deadline,
-                           takeover=not args.no_takeover)
+                           takeover=not args.no_takeover,
+                           **({"state_dir": Path(args.state_dir)} if args.state_dir else {}))
     try:
         node = OffboardNode(vehicle, ctrl, scen, opts, args.control_rate or scen.control_rate_hz)
     except (LinkError, ValueError) as e:
@@ -273,6 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None, metavar="FILE")
     p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
                    help="busy-wait this long for telemetry before sleeping (gvac fly --lockstep: 2)")
+    p.add_argument("--state-dir", default=None, metavar="DIR",
+                   help="ArduPilot: where the original GUID_OPTIONS is kept while it is changed "
+                        "(default ~/.local/state/gvac)")
     p.add_argument("--no-takeover", action="store_true",
                    help="refuse a vehicle found armed in the air (exit 4) instead of taking it over")
     p.add_argument("--command-deadline", type=float, default=10.0, metavar="S",
@@ -307,7 +311,11 @@ def build_parser() -> argparse.ArgumentParser:
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true", default=True, help="deterministic (default)")
     clock.add_argument("--realtime", action="store_false", dest="lockstep")
-    p.add_argument("--port", type=int, default=14540, help="UDP port of the offboard link (0: a free one)")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                   help="the SITL's personality (ardupilot: --output rates; the link is TCP SERIAL1)")
+    p.add_argument("--port", type=int, default=None,
+                   help="port of the offboard link: UDP 14540 for px4, TCP 5762 (SERIAL1) for ardupilot "
+                        "(0: a free one)")
     p.add_argument("--impair", default=None, metavar="SPEC",
                    help='real time only: an impaired link between the two processes, e.g. '
                         '"loss=0.1,jitter=10ms" or "up:loss=0.2,down:delay=5ms" (keys: README)')

@@ -39,10 +39,14 @@ def pin_to(core: int):
     return pin
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+def free_port(kind=socket.SOCK_DGRAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def free_udp_port() -> int:
+    return free_port()
 
 
 def impairment_of(args):
@@ -51,6 +55,9 @@ def impairment_of(args):
     text = getattr(args, "impair", None)
     if text is None:
         return None
+    if getattr(args, "autopilot", "px4") == "ardupilot":
+        raise ConfigError("--impair works on the UDP offboard link (PX4); the ArduPilot personality's "
+                          "companion link is TCP (SERIAL1), which does not lose or reorder")
     if args.lockstep:
         raise ConfigError("--impair needs --realtime: in lockstep the plant waits for every "
                           "setpoint, so delay and loss would not reach the physics")
@@ -67,7 +74,9 @@ def fly(args) -> int:
     impairment = impairment_of(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    port = args.port or free_udp_port()
+    ap = getattr(args, "autopilot", "px4") == "ardupilot"
+    port = (5762 if ap else 14540) if args.port is None else args.port
+    port = port or (free_port(socket.SOCK_STREAM) if ap else free_udp_port())
     proxy = None
     sitl_target = port
     if impairment is not None:
@@ -78,15 +87,20 @@ def fly(args) -> int:
     common = ["--scenario", str(args.scenario), "--vehicle", str(args.vehicle)]
     if args.physics_rate:
         common += ["--physics-rate", str(args.physics_rate)]
-    sitl_cmd = [sys.executable, "-m", "gvac", "sitl", mode, *common,
-                "--offboard", f"127.0.0.1:{sitl_target}", "--offboard-local-port", "0",
+    links = (["--autopilot", "ardupilot", "--serial1-port", str(port), "--serial0-port", "0"] if ap else
+             ["--offboard", f"127.0.0.1:{sitl_target}", "--offboard-local-port", "0"])
+    sitl_cmd = [sys.executable, "-m", "gvac", "sitl", mode, *common, *links,
                 "--gcs", "127.0.0.1:14550", "--gcs-local-port", "0",
                 "--stats-out", str(out / "sitl_stats.json"), *spin]
+    url = f"tcp:127.0.0.1:{port}" if ap else f"udpin:127.0.0.1:{port}"
     off_cmd = [sys.executable, "-m", "gvac", "offboard", *common, "--controller", str(args.controller),
-               "--output", args.output, "--connect", f"udpin:127.0.0.1:{port}", "--out", str(out), *spin]
+               "--output", args.output, "--connect", url, "--out", str(out), *spin]
+    if ap:
+        off_cmd += ["--state-dir", str(out / "state")]
     if args.control_rate:
         off_cmd += ["--control-rate", str(args.control_rate)]
-    print(f"gvac fly: SITL ({mode[2:]}) and offboard controller ({args.output}) on udp 127.0.0.1:{port}"
+    print(f"gvac fly: SITL ({'ArduPilot' if ap else 'PX4'}, {mode[2:]}) and offboard controller ({args.output}) "
+          f"on {'tcp' if ap else 'udp'} 127.0.0.1:{port}"
           + (f", through the impairment proxy on {sitl_target} ({impairment.text})" if proxy else ""))
     with open(out / "sitl.log", "w") as sitl_log:
         sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT,

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink, pin_peer, signed
+from mavlink_bridge.link import HeartbeatSender, LinkMonitor, connect, mavlink2 as mavlink
 from mavlink_bridge.messages import (
     MAIN_OFFBOARD, InvalidMessage, Limits, StateAssembler, encode_rate_setpoint,
     encode_torque_setpoint, px4_mode_of)
@@ -38,32 +38,27 @@ from ..law.controller import QuadrotorController
 from ..law.params import vehicle_model
 from ..law.predictor import DelayPredictor, delay_setting
 from ..law.registry import AnyControllerParams, make_controller
+from . import ardupilot_link as ardu
 from .commands import PendingCommand
 from .guard import SetpointGuard
 from .inbox import Inbox
 from .linkdelay import LinkDelay
 from .metrics import RowLog, compute_metrics, log_row
+from .offboard_start import OffboardError, StartSequence
 from .scenario import ScenarioParams, reference_at
-from .takeover import EXIT_REFUSED, Found, JoinedReference, decide
+from .takeover import Found, JoinedReference
 from .vehicle_report import VehicleReport
 
 # what this process reads; other telemetry is logged, not decoded
 WANTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
                     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
                     mavlink.MAVLINK_MSG_ID_TIMESYNC, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS})
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                    mavlink.MAVLINK_MSG_ID_PARAM_VALUE})
 STATE_KINDS = ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
 NON_FINITE_STOP = 25             # non-finite setpoints in a row (0.1 s at 250 Hz): a dead law
 MAX_CONTROL_RATE_HZ = 1000.0      # SET_ATTITUDE_TARGET's stamp is in ms: one sample per stamp
 RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
-
-
-class OffboardError(RuntimeError):
-    """The flight could not go on; the message says why. ``code`` is the exit status."""
-
-    def __init__(self, msg: str, code: int = 1):
-        super().__init__(msg)
-        self.code = code
 
 
 @dataclass
@@ -86,6 +81,7 @@ class OffboardOptions:
     source_system: int = 255
     source_component: int = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
     spin_s: float = 0.0                    # busy-wait for telemetry before sleeping (lockstep)
+    state_dir: Path = Path.home() / ".local" / "state" / "gvac"   # ArduPilot: GUID_OPTIONS kept here
 
 
 @dataclass
@@ -94,7 +90,7 @@ class OffboardResult:
     metrics: dict
 
 
-class OffboardNode:
+class OffboardNode(StartSequence):
     def __init__(self, vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams,
                  options: OffboardOptions, control_rate_hz: float, log=print):
         self.opt = options
@@ -134,50 +130,9 @@ class OffboardNode:
         self.delay = LinkDelay(self.conn, self.delay_setting, options.timesync_period_s)
         self.guard = SetpointGuard(self.limits, say=log)
         self.telemetry = LinkMonitor(options.stale_timeout_s)
-
-    # ---------------------------------------------------------------- link helpers
-    def wait_heartbeat(self) -> None:
-        deadline = time.monotonic() + self.opt.heartbeat_timeout_s
-        while time.monotonic() < deadline:
-            self.heartbeat.tick()
-            msg = self._recv(0.2)
-            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID \
-                    and self.trusted(msg):
-                self.target = (msg.get_srcSystem(), msg.get_srcComponent())
-                pin_peer(self.conn, getattr(msg, "_rx_addr", None))     # it alone, from now on
-                self.found.observe(msg, self.limits.thrust_max_n)
-                self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
-                         f"({'PX4' if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 else msg.autopilot}) on "
-                         f"{self.opt.connect}")
-                return
-        raise OffboardError(f"no autopilot HEARTBEAT on {self.opt.connect} within "
-                            f"{self.opt.heartbeat_timeout_s:.0f} s")
-
-    def trusted(self, msg) -> bool:
-        """With a key, only a signed message may choose the autopilot or move the state
-        machine (heartbeats may come unsigned, so anyone could send one)."""
-        return self.opt.signing_key is None or signed(msg)
-
-    def survey(self) -> str:
-        """Look at the vehicle before sending anything (``gvac.apps.takeover``): "start" or
-        "takeover"; a refusal raises (exit status 4)."""
-        f = self.found
-        deadline = time.monotonic() + self.opt.survey_s
-        while time.monotonic() < deadline and (f.landed_state is None or f.applied_thrust_n is None):
-            self.heartbeat.tick()
-            msg = self._recv(0.05)
-            if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target \
-                    and self.trusted(msg):
-                f.observe(msg, self.limits.thrust_max_n)
-        action, why = decide(f, self.opt.takeover)
-        if action == "refuse":
-            raise OffboardError(why, code=EXIT_REFUSED)
-        if action == "takeover":
-            thrust = f.applied_thrust_n if f.applied_thrust_n is not None else self.hover_thrust_n
-            self.bridge = (thrust, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-            self.say(f"[offboard] taking over a vehicle flying in {f.mode_name()}: holding "
-                     f"{thrust:.2f} N level until the law starts")
-        return action
+        self.ardupilot = False
+        self.ardu: ardu.ArduPilotSetup | None = None
+        self._q = (1.0, 0.0, 0.0, 0.0)             # the attitude of the sample being answered
 
     # ---------------------------------------------------------------- setpoints
     def send_setpoint(self, t_stamp: float, thrust_n: float, torque, rates) -> None:
@@ -188,6 +143,8 @@ class OffboardNode:
         if safe is None:
             return
         thrust_n, torque, rates = safe
+        if self.ardu is not None:             # what ArduCopter's angle boost will multiply
+            thrust_n = self.ardu.thrust_to_send(thrust_n, self._q)
         if self.opt.output == "torque":
             sp = TorqueSetpoint(t_stamp, thrust_n, torque)
             msg = encode_torque_setpoint(self.conn.mav, sp, self.limits, self.target)
@@ -207,7 +164,8 @@ class OffboardNode:
     # ---------------------------------------------------------------- the flight
     def run(self) -> OffboardResult:
         self.wait_heartbeat()
-        takeover = self.survey() == "takeover"
+        takeover = self.start_ardupilot() if self.ardupilot else self.survey() == "takeover"
+        takeoff_m = ardu.takeoff_altitude(reference_at(self.scenario.reference, 0.0).altitude_m)
         # a real-time loop: move what exists now out of the collector's way, collect rarely
         gc.freeze()
         gc.set_threshold(50_000, 50, 100)
@@ -276,7 +234,10 @@ class OffboardNode:
                     raise OffboardError(f"{cmd.name}: refused, {RESULT_NAMES.get(msg.result, msg.result)}{why}")
                 self.say(f"[offboard] {cmd.name}: accepted")
                 done, cmd = cmd, None
-                if done.command == mavlink.MAV_CMD_DO_SET_MODE and takeover:
+                if self.ardupilot:
+                    phase, more = ardu.after_ack(done.command, phase, takeoff_m)
+                    pending.extend(more)
+                elif done.command == mavlink.MAV_CMD_DO_SET_MODE and takeover:
                     phase = "flying"                  # armed already: no arming
                 elif done.command == mavlink.MAV_CMD_DO_SET_MODE:
                     pending.append(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm"))
@@ -296,10 +257,11 @@ class OffboardNode:
             if kind == "HEARTBEAT" and self.target and msg.get_srcSystem() == self.target[0] \
                     and msg.get_srcComponent() == self.target[1] and self.trusted(msg):
                 self.autopilot_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                self.autopilot_mode = px4_mode_of(msg.custom_mode)
+                self.autopilot_mode = (msg.custom_mode, 0) if self.ardupilot else px4_mode_of(msg.custom_mode)
                 self.armed_seen |= self.autopilot_armed
-                if phase == "flying" and self.autopilot_mode[0] != MAIN_OFFBOARD:
-                    raise OffboardError(f"autopilot left OFFBOARD during the flight ({self.last_text})")
+                if phase == "flying" and self.autopilot_mode[0] != (ardu.GUIDED if self.ardupilot else MAIN_OFFBOARD):
+                    raise OffboardError(f"autopilot left {'GUIDED' if self.ardupilot else 'OFFBOARD'} "
+                                        f"during the flight ({self.last_text})")
                 if phase == "landing" and self.armed_seen and not self.autopilot_armed:
                     break
                 continue
@@ -320,15 +282,18 @@ class OffboardNode:
                     self.telemetry.heard()
                 continue
             self.telemetry.heard()
+            self._q = state.q_ned_frd
             arrived_ns = time.monotonic_ns()
             horizon = self.delay.horizon_s(state.time_s, arrived_ns)
             if self.predictor is not None:
                 horizon = self.predictor.horizon(horizon)      # one horizon for state, reference, record
             # one telemetry sample → one setpoint
+            if phase == "climbing" and ardu.steady_at(state, takeoff_m):
+                phase = "flying"                  # ArduPilot: the law takes over the hover
             if phase == "flying" and t_start is None:
                 t_start = state.time_s
                 self.ctrl.reset()
-                if takeover:        # from where the vehicle is: filters at its rates, reference joining
+                if takeover or self.ardupilot:   # from where the vehicle is: filters at its rates, reference joining
                     here = VehicleState(0.0, state.p_ned_m, state.v_ned_mps, state.q_ned_frd, state.omega_frd_radps)
                     if hasattr(self.ctrl, "start_from"):
                         self.ctrl.start_from(here)
@@ -342,7 +307,8 @@ class OffboardNode:
                 t = state.time_s - t_start
                 if phase == "flying" and t >= scen.duration_s - 1e-9:
                     wall = time.perf_counter() - wall0
-                    pending.append(PendingCommand(mavlink.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
+                    pending.append(PendingCommand(mavlink.MAV_CMD_DO_SET_MODE, ardu.mode_command(ardu.LAND), "LAND")
+                                   if self.ardupilot else PendingCommand(mavlink.MAV_CMD_NAV_LAND, [0.0] * 7, "land"))
                     phase = "land-requested"      # fly the last reference until AUTO.LAND
                     t_land = state.time_s
                 ref = ref_at(min(t, scen.duration_s))
@@ -360,9 +326,12 @@ class OffboardNode:
                     self.delay.horizons.append(horizon)
                     self.rows.append(log_row(t, ref, shifted, c, status))
             else:
-                if phase != "landing":      # in AUTO.LAND nothing: no stream for OFFBOARD to find
-                    self.send_setpoint(state.time_s, *self.bridge)
-                if phase == "streams" and cmd is None and not pending and takeover \
+                if phase != "landing" and not self.ardupilot:   # in AUTO.LAND nothing: no stream for
+                    self.send_setpoint(state.time_s, *self.bridge)  # OFFBOARD to find (ArduPilot: take-off)
+                if phase == "streams" and cmd is None and not pending and self.ardupilot:
+                    pending.append(PendingCommand(mavlink.MAV_CMD_DO_SET_MODE, ardu.mode_command(ardu.GUIDED), "GUIDED"))
+                    phase = "guided-requested"
+                elif phase == "streams" and cmd is None and not pending and takeover \
                         and self.found.mode == (MAIN_OFFBOARD, 0):
                     phase = "flying"              # in OFFBOARD already: the law at the next sample
                 elif phase == "streams" and cmd is None and not pending:
@@ -384,6 +353,8 @@ class OffboardNode:
                                     "control_rate_hz": self.control_rate_hz, **metrics})
 
     def close(self) -> None:
+        if self.ardu is not None:
+            self.ardu.restore()
         self.inbox.close()
         self.rows.close()
         try:

@@ -1,0 +1,141 @@
+"""What ``gvac offboard`` does differently when the HEARTBEAT says ArduPilot (ArduCopter).
+
+The sequence (docs/ardupilot.md): refuse the torque path (ArduPilot has no torque input);
+read GUID_OPTIONS and ATC_ANGLE_BOOST; set GUID_OPTIONS bit 3 (SetAttitudeTarget_
+ThrustAsThrust) by PARAM_SET, saying so, so that SET_ATTITUDE_TARGET's thrust is a thrust
+and not a climb rate; GUIDED; arm; MAV_CMD_NAV_TAKEOFF to the reference's starting altitude;
+once there and steady, the law takes over from the hovering vehicle (as a take-over: filters
+at the measured rates, the reference joining the scenario's) and sends body rates + thrust at
+the control rate; at the end LAND, and the disarm is awaited. GUID_OPTIONS is restored at the
+end. ArduPilot stores parameters, so the original value is also kept on disk (``state_dir``)
+before the change, and restored at the next start if a crash left it changed.
+
+The thrust sent is the wanted thrust divided by ArduCopter's angle boost when
+ATC_ANGLE_BOOST = 1: the autopilot multiplies the throttle by 1/cos(tilt of its attitude
+target), so we send T·cos(tilt)/T_max, with the measured tilt for the target's.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from flight_common import frames
+from mavlink_bridge.link import mavlink2 as mavlink
+
+from .commands import PendingCommand
+
+GUIDED, LAND = 4, 9
+THRUST_AS_THRUST = 1 << 3
+TAKEOFF_TOLERANCE_M = 0.05         # the hand-over: within this of the take-off altitude …
+TAKEOFF_STEADY_MPS = 0.05          # … and climbing or sinking slower than this
+MIN_TAKEOFF_M = 0.5
+
+
+class ParamLinkError(RuntimeError):
+    pass
+
+
+def is_ardupilot(heartbeat) -> bool:
+    return heartbeat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+
+class ArduPilotSetup:
+    """GUID_OPTIONS and ATC_ANGLE_BOOST: read, changed, restored; ``node`` gives the link
+    (``conn``, ``target``, ``_recv``, ``heartbeat``, ``say``)."""
+
+    def __init__(self, node, state_dir: Path, timeout_s: float = 10.0, resend_s: float = 0.3):
+        self.node = node
+        self.timeout_s, self.resend_s = timeout_s, resend_s
+        self.state_file = Path(state_dir) / f"ardupilot-sys{node.target[0]}-guid-options.json"
+        self.original: int | None = None
+        self.angle_boost = True
+
+    def _exchange(self, name: str, value: float | None = None) -> float:
+        """PARAM_REQUEST_READ (value None) or PARAM_SET, resent until the PARAM_VALUE of
+        ``name`` arrives (with the value set, for a PARAM_SET): the value [wire, C-cast]."""
+        n, conn = self.node, self.node.conn
+        deadline = time.monotonic() + self.timeout_s
+        next_send = 0.0
+        while time.monotonic() < deadline:
+            n.heartbeat.tick()
+            if time.monotonic() >= next_send:
+                if value is None:
+                    conn.mav.param_request_read_send(n.target[0], n.target[1], name.encode(), -1)
+                else:
+                    conn.mav.param_set_send(n.target[0], n.target[1], name.encode(), float(value),
+                                            mavlink.MAV_PARAM_TYPE_INT32)
+                next_send = time.monotonic() + self.resend_s
+            msg = n._recv(0.05)
+            if msg is None or msg.get_type() != "PARAM_VALUE":
+                continue
+            got = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+            if got.rstrip("\0") == name and (value is None or msg.param_value == float(value)):
+                return msg.param_value
+        raise ParamLinkError(f"{name}: no PARAM_VALUE{'' if value is None else f' = {value:g}'} "
+                             f"within {self.timeout_s:g} s")
+
+    def prepare(self) -> None:
+        say = self.node.say
+        if self.state_file.exists():                # a crash left GUID_OPTIONS changed
+            saved = json.loads(self.state_file.read_text())["GUID_OPTIONS"]
+            self._exchange("GUID_OPTIONS", saved)
+            say(f"[offboard] ArduPilot: GUID_OPTIONS restored to {saved} (left changed by an earlier "
+                f"run, {self.state_file})")
+            self.state_file.unlink()
+        self.original = int(self._exchange("GUID_OPTIONS"))
+        self.angle_boost = self._exchange("ATC_ANGLE_BOOST") != 0.0
+        want = self.original | THRUST_AS_THRUST
+        if want != self.original:
+            self.state_file.parent.mkdir(parents=True, exist_ok=True)
+            self.state_file.write_text(json.dumps({"GUID_OPTIONS": self.original}) + "\n")
+            self._exchange("GUID_OPTIONS", want)
+            say(f"[offboard] ArduPilot: GUID_OPTIONS {self.original} → {want} (bit 3, thrust as thrust, "
+                f"not climb rate); restored at the end; original kept in {self.state_file}")
+        say(f"[offboard] ArduPilot: ATC_ANGLE_BOOST {'on: thrust sent ×cos(tilt)' if self.angle_boost else 'off'}")
+
+    def restore(self) -> None:
+        if self.original is None or not self.state_file.exists():
+            return
+        try:
+            self._exchange("GUID_OPTIONS", self.original)
+        except ParamLinkError as e:
+            self.node.say(f"[offboard] ArduPilot: GUID_OPTIONS not restored ({e}); the original "
+                          f"{self.original} stays in {self.state_file} for the next start")
+            return
+        self.state_file.unlink()
+        self.node.say(f"[offboard] ArduPilot: GUID_OPTIONS restored to {self.original}")
+
+    def thrust_to_send(self, thrust_n: float, q_ned_frd) -> float:
+        """The thrust [N] to put in SET_ATTITUDE_TARGET so that ArduCopter's angle boost gives
+        ``thrust_n``: × clamp(cos(tilt), 0.1, 1) with the boost on."""
+        if not self.angle_boost:
+            return thrust_n
+        cos_tilt = frames.quat_to_rotmat(q_ned_frd)[2][2]
+        return thrust_n * min(max(cos_tilt, 0.1), 1.0)
+
+
+def takeoff_altitude(reference_alt_m: float) -> float:
+    return max(reference_alt_m, MIN_TAKEOFF_M)
+
+
+def steady_at(state, alt_m: float) -> bool:
+    return abs(-state.p_ned_m[2] - alt_m) <= TAKEOFF_TOLERANCE_M and abs(state.v_ned_mps[2]) <= TAKEOFF_STEADY_MPS
+
+
+def mode_command(mode: int) -> list[float]:
+    return [float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mode), 0.0]
+
+
+def after_ack(command: int, phase: str, alt_m: float) -> tuple[str, list]:
+    """The ArduPilot sequence's next phase and commands once ``command`` is ACCEPTED."""
+    if command == mavlink.MAV_CMD_DO_SET_MODE and phase == "land-requested":
+        return "landing", []
+    if command == mavlink.MAV_CMD_DO_SET_MODE:
+        return "arming", [PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm")]
+    if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        return "takeoff-requested", [PendingCommand(mavlink.MAV_CMD_NAV_TAKEOFF, [0.0] * 6 + [alt_m],
+                                                    f"take-off to {alt_m:g} m")]
+    if command == mavlink.MAV_CMD_NAV_TAKEOFF:
+        return "climbing", []
+    return phase, []

@@ -1,0 +1,81 @@
+"""The offboard process's start (a part of ``OffboardNode``): find the autopilot, look at the
+vehicle before sending anything (``takeover``), and, for ArduPilot, refuse what it cannot fly
+and set its parameters (``ardupilot_link``)."""
+from __future__ import annotations
+
+import time
+
+from mavlink_bridge.link import mavlink2 as mavlink, pin_peer, signed
+
+from . import ardupilot_link as ardu
+from .takeover import EXIT_REFUSED, decide
+
+
+class OffboardError(RuntimeError):
+    """The flight could not go on; the message says why. ``code`` is the exit status."""
+
+    def __init__(self, msg: str, code: int = 1):
+        super().__init__(msg)
+        self.code = code
+
+
+class StartSequence:
+    def wait_heartbeat(self) -> None:
+        deadline = time.monotonic() + self.opt.heartbeat_timeout_s
+        while time.monotonic() < deadline:
+            self.heartbeat.tick()
+            msg = self._recv(0.2)
+            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID \
+                    and self.trusted(msg):
+                self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+                self.ardupilot = ardu.is_ardupilot(msg)
+                pin_peer(self.conn, getattr(msg, "_rx_addr", None))     # it alone, from now on
+                self.found.observe(msg, self.limits.thrust_max_n)
+                self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
+                         f"({'PX4' if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 else 'ArduPilot' if self.ardupilot else msg.autopilot}) on "
+                         f"{self.opt.connect}")
+                return
+        raise OffboardError(f"no autopilot HEARTBEAT on {self.opt.connect} within "
+                            f"{self.opt.heartbeat_timeout_s:.0f} s")
+
+    def trusted(self, msg) -> bool:
+        """With a key, only a signed message may choose the autopilot or move the state
+        machine (heartbeats may come unsigned, so anyone could send one)."""
+        return self.opt.signing_key is None or signed(msg)
+
+    def survey(self) -> str:
+        """Look at the vehicle before sending anything (``gvac.apps.takeover``): "start" or
+        "takeover"; a refusal raises (exit status 4)."""
+        f = self.found
+        deadline = time.monotonic() + self.opt.survey_s
+        while time.monotonic() < deadline and (f.landed_state is None or f.applied_thrust_n is None):
+            self.heartbeat.tick()
+            msg = self._recv(0.05)
+            if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target \
+                    and self.trusted(msg):
+                f.observe(msg, self.limits.thrust_max_n)
+        action, why = decide(f, self.opt.takeover)
+        if action == "refuse":
+            raise OffboardError(why, code=EXIT_REFUSED)
+        if action == "takeover":
+            thrust = f.applied_thrust_n if f.applied_thrust_n is not None else self.hover_thrust_n
+            self.bridge = (thrust, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            self.say(f"[offboard] taking over a vehicle flying in {f.mode_name()}: holding "
+                     f"{thrust:.2f} N level until the law starts")
+        return action
+
+    def start_ardupilot(self) -> bool:
+        """ArduPilot found: refuse what it cannot fly, set GUID_OPTIONS (``ardupilot_link``)."""
+        if self.opt.output != "rates":
+            raise OffboardError("ArduPilot has no torque input (no SET_ACTUATOR_CONTROL_TARGET): fly "
+                                "with --output rates", code=2)
+        if self.found.armed:
+            raise OffboardError("ArduPilot vehicle found armed: take-over is built for PX4 only; land "
+                                "and disarm it first", code=EXIT_REFUSED)
+        self.ardu = ardu.ArduPilotSetup(self, self.opt.state_dir)
+        try:
+            self.ardu.prepare()
+        except ardu.ParamLinkError as e:
+            raise OffboardError(f"ArduPilot parameters: {e}") from None
+        return False
+

@@ -1,0 +1,225 @@
+"""Issue 10, the ArduPilot personality: SET_ATTITUDE_TARGET as ArduCopter reads it (analytic
+values), a ground station's connect sequence over TCP SERIAL0, a GUIDED client written from
+ArduPilot's documented behaviour over TCP SERIAL1, and gvac offboard's ArduPilot sequence."""
+import json
+import math
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sitl_helpers import ROOT, gvac, mavutil
+from sitl_plant.ardupilot import ArduSettings, decode_target
+from mavlink_bridge.messages import InvalidMessage
+
+m = mavutil.mavlink
+HOVER = 1.79 * 9.8 / 32.0
+
+
+def target(thrust=0.5, q=(1.0, 0.0, 0.0, 0.0), mask=0, rates=(0.0, 0.0, 0.0)):
+    return m.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), *rates, thrust)
+
+
+def test_thrust_is_a_climb_rate_unless_guid_options_bit_3():
+    """ArduCopter: 0.5 holds, above it up to WPNAV_SPEED_UP, below down to WPNAV_SPEED_DN;
+    GUID_OPTIONS bit 3 makes it a thrust (−1..1 clamped)."""
+    s = ArduSettings()                                  # 2.5 m/s up, 1.5 m/s down
+    assert decode_target(target(0.5), s).value == 0.0
+    assert decode_target(target(0.75), s).value == pytest.approx(1.25)
+    assert decode_target(target(1.0), s).value == pytest.approx(2.5)
+    assert decode_target(target(0.25), s).value == pytest.approx(-0.75)
+    assert decode_target(target(0.0), s).value == pytest.approx(-1.5)
+    t = decode_target(target(0.61), ArduSettings(guid_options=8))
+    assert t.use_thrust and t.value == pytest.approx(0.61)
+
+
+def test_attitude_ignored_flies_body_rates_and_bad_targets_are_dropped():
+    s = ArduSettings()
+    t = decode_target(target(mask=m.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, rates=(0.1, -0.2, 0.3)), s)
+    assert t.q_ned_frd is None and t.rates_frd_radps == pytest.approx((0.1, -0.2, 0.3))
+    # a rate ignored: only the yaw rate counts (ArduCopter's handle_set_attitude_target)
+    t = decode_target(target(mask=m.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE, rates=(0.1, -0.2, 0.3)), s)
+    assert t.rates_frd_radps == pytest.approx((0.0, 0.0, 0.3))
+    with pytest.raises(InvalidMessage, match="unit length"):
+        decode_target(target(q=(0.9, 0.0, 0.0, 0.0)), s)          # |q|² = 0.81
+    decode_target(target(q=(math.sqrt(1 - 4e-4), 0.02, 0.0, 0.0)), s)   # unit: taken
+    with pytest.raises(InvalidMessage, match="thrust ignored"):
+        decode_target(target(mask=m.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE), s)
+    with pytest.raises(InvalidMessage, match="not finite"):
+        decode_target(target(thrust=float("nan")), s)
+
+
+class ArduSitl:
+    """``gvac sitl --autopilot ardupilot`` on free TCP ports, UDP ground-station link off."""
+
+    def __init__(self, tmp, *extra):
+        self.stats = tmp / "ap_stats.json"
+        self.log = tmp / "ap_sitl.log"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "gvac", "sitl", "--autopilot", "ardupilot", "--serial0-port", "0",
+             "--serial1-port", "0", "--gcs", "off", "--stats-out", str(self.stats), *extra],
+            cwd=ROOT, stdout=open(self.log, "w"), stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            found = re.search(r"tcp 127\.0\.0\.1:(\d+) \(SERIAL1\), tcp 127\.0\.0\.1:(\d+) \(SERIAL0\)",
+                              self.log.read_text())
+            if found:
+                self.serial1, self.serial0 = int(found.group(1)), int(found.group(2))
+                return
+            time.sleep(0.05)
+        raise AssertionError("the SITL did not say its ports")
+
+    def stop(self) -> dict:
+        self.proc.terminate()
+        self.proc.wait(timeout=10)
+        return json.loads(self.stats.read_text())
+
+
+def client(port):
+    c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, source_component=190)
+    hb = c.wait_heartbeat(timeout=5)
+    assert hb is not None
+    return c, hb
+
+
+def test_a_ground_station_on_serial0_gets_arducopter(tmp_path):
+    """HEARTBEAT ARDUPILOTMEGA in STABILIZE; the whole parameter list in under 2 s (count,
+    every index once), ArduPilot's names, integers C-cast; AUTOPILOT_VERSION 4.5.7 with
+    PARAM_ENCODE_C_CAST; a PARAM_SET echoed; over 30 s of ordinary GCS traffic no warning."""
+    sitl = ArduSitl(tmp_path)
+    try:
+        c, hb = client(sitl.serial0)
+        assert hb.autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.type == m.MAV_TYPE_QUADROTOR
+        assert hb.custom_mode == 0                                        # STABILIZE
+        t0 = time.monotonic()
+        c.mav.param_request_list_send(1, 1)
+        got, count = {}, None
+        while time.monotonic() - t0 < 2.0 and (count is None or len(got) < count):
+            pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+            if pv is not None:
+                count = pv.param_count
+                assert pv.param_index not in got
+                got[pv.param_index] = pv
+        assert count is not None and set(got) == set(range(count))
+        names = {p.param_id: p for p in got.values()}
+        assert {"GUID_OPTIONS", "GUID_TIMEOUT", "ATC_ANGLE_BOOST", "ATC_RAT_RLL_P", "WPNAV_SPEED_UP"} <= set(names)
+        assert names["SYSID_THISMAV"].param_value == 1.0 and names["SYSID_THISMAV"].param_type == m.MAV_PARAM_TYPE_INT16
+        assert names["ATC_RAT_RLL_P"].param_value == pytest.approx(0.135)
+        assert names["WPNAV_SPEED_UP"].param_value == pytest.approx(250.0)      # cm/s on the wire
+        c.mav.command_long_send(1, 1, m.MAV_CMD_REQUEST_MESSAGE, 0, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+        av = c.recv_match(type="AUTOPILOT_VERSION", blocking=True, timeout=3)
+        assert av.flight_sw_version >> 8 == (4 << 16) | (5 << 8) | 7
+        assert av.capabilities & m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        assert not av.capabilities & m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+        c.mav.param_set_send(1, 1, b"GUID_TIMEOUT", 2.0, m.MAV_PARAM_TYPE_REAL32)
+        pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3,
+                          condition="PARAM_VALUE.param_id == 'GUID_TIMEOUT'")
+        assert pv.param_value == pytest.approx(2.0)
+        texts = []
+        end = time.monotonic() + 30.0
+        next_hb = 0.0
+        while time.monotonic() < end:                 # a GCS's ordinary traffic: 1 Hz heartbeats, pings
+            if time.monotonic() >= next_hb:
+                c.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                c.mav.system_time_send(int(time.time() * 1e6), 0)
+                c.mav.ping_send(int(time.time() * 1e6), 1, 0, 0)
+                next_hb = time.monotonic() + 1.0
+            msg = c.recv_match(type="STATUSTEXT", blocking=True, timeout=0.2)
+            if msg is not None:
+                texts.append(msg.text)
+        assert texts == []
+    finally:
+        stats = sitl.stop()
+    assert stats["rejected"] == 0 and stats["counters"]["params_set"] == 1
+
+
+@pytest.mark.slow
+def test_a_guided_client_from_arducopters_documentation(tmp_path):
+    """Written from ArduCopter's documented GUIDED behaviour only: SET_MODE GUIDED (ACKed as
+    command 11), arm, MAV_CMD_NAV_TAKEOFF to 2 m (param 7, above home), hold with
+    SET_ATTITUDE_TARGET thrust 0.5 (climb rate 0) for 5 s, LAND, disarmed after landing."""
+    sitl = ArduSitl(tmp_path)
+    try:
+        c, hb = client(sitl.serial1)
+
+        def ack(cmd):
+            return c.recv_match(type="COMMAND_ACK", blocking=True, timeout=3,
+                                condition=f"COMMAND_ACK.command == {cmd}")
+
+        def command(cmd, *p):
+            c.mav.command_long_send(1, 1, cmd, 0, *(list(p) + [0.0] * (7 - len(p))))
+            return ack(cmd).result
+
+        c.mav.set_mode_send(1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+        assert ack(m.MAVLINK_MSG_ID_SET_MODE).result == m.MAV_RESULT_ACCEPTED
+        assert command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED
+        assert command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0) == m.MAV_RESULT_ACCEPTED
+
+        def alt():
+            return c.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=1).relative_alt / 1000.0
+
+        end = time.monotonic() + 10
+        while time.monotonic() < end and abs(alt() - 2.0) > 0.05:
+            pass
+        assert abs(alt() - 2.0) <= 0.05                            # the take-off altitude, above home
+        alts, end = [], time.monotonic() + 5.0
+        while time.monotonic() < end:
+            c.mav.set_attitude_target_send(0, 1, 1, 0b00000111, [1, 0, 0, 0], 0, 0, 0, 0.5)
+            g = c.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.1)
+            if g is not None:
+                alts.append(g.relative_alt / 1000.0)
+        # climb rate 0 held by the vertical velocity loop: within 5 cm of 2 m (a GPS-grade hold)
+        assert len(alts) > 20 and max(abs(a - 2.0) for a in alts) <= 0.05
+        c.mav.set_mode_send(1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 9)
+        assert ack(m.MAVLINK_MSG_ID_SET_MODE).result == m.MAV_RESULT_ACCEPTED
+        # LAND_SPEED 0.5 m/s from 2 m, the land detector, then DISARM after 2 s: < 12 s
+        end, disarmed = time.monotonic() + 12, None
+        while time.monotonic() < end and disarmed is None:
+            h = c.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+            if h is not None and h.custom_mode == 9 and not h.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED:
+                disarmed = alt()
+        assert disarmed is not None and abs(disarmed) < 0.05
+    finally:
+        stats = sitl.stop()
+    assert stats["rejected"] == 0 and stats["flight_mode"] == "LAND" and not stats["armed"]
+
+
+def test_offboard_refuses_the_torque_path_on_ardupilot(tmp_path):
+    sitl = ArduSitl(tmp_path)
+    try:
+        r = gvac("offboard", "--connect", f"tcp:127.0.0.1:{sitl.serial1}", "--output", "torque",
+                 "--out", str(tmp_path / "o"), "--state-dir", str(tmp_path / "st"), timeout=60)
+    finally:
+        stats = sitl.stop()
+    assert r.returncode == 2 and "ArduPilot has no torque input" in r.stderr
+    assert not stats["armed"] and not (tmp_path / "st").exists()       # nothing changed
+
+
+@pytest.mark.slow
+def test_guid_options_left_changed_by_a_crash_is_restored(tmp_path):
+    """A crash left GUID_OPTIONS = 8 with the original (0) on disk: the next start restores it
+    first; at the end of the flight it is 0 again and the file is gone."""
+    sitl = ArduSitl(tmp_path)
+    try:
+        c, _ = client(sitl.serial0)
+        c.mav.param_set_send(1, 1, b"GUID_OPTIONS", 8.0, m.MAV_PARAM_TYPE_INT32)
+        assert c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3).param_value == 8.0
+        state = tmp_path / "st"
+        state.mkdir()
+        (state / "ardupilot-sys1-guid-options.json").write_text('{"GUID_OPTIONS": 0}\n')
+        scen = tmp_path / "short.yaml"
+        scen.write_text("extends: hover\nduration_s: 3.0\nsettle_after_s: 1.0\n")
+        r = gvac("offboard", "--connect", f"tcp:127.0.0.1:{sitl.serial1}", "--output", "rates",
+                 "--controller", "tuned-ardupilot", "--scenario", str(scen),
+                 "--out", str(tmp_path / "o"), "--state-dir", str(state), timeout=120)
+        c.mav.param_request_read_send(1, 1, b"GUID_OPTIONS", -1)
+        final = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3,
+                             condition="PARAM_VALUE.param_id == 'GUID_OPTIONS'")
+    finally:
+        sitl.stop()
+    out = r.stdout + r.stderr
+    assert "GUID_OPTIONS restored to 0 (left changed by an earlier run" in out
+    assert "GUID_OPTIONS 0 → 8" in out and r.returncode == 0, out[-3000:]
+    assert final.param_value == 0.0 and not (state / "ardupilot-sys1-guid-options.json").exists()
