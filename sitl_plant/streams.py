@@ -23,7 +23,10 @@ SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR
            | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
 BATTERY_MV = 16200         # 4S, as the SYS_STATUS of PX4's SITL
 
-# PX4's onboard-link defaults [Hz] (SPEC §6) and a lighter ground-station set
+# PX4's onboard-link defaults [Hz] (SPEC §6; mavlink_main.cpp, MAVLINK_MODE_ONBOARD) and a
+# lighter ground-station set. PX4's onboard mode streams GPS_RAW_INT at its unlimited rate,
+# i.e. each GPS fix; PX4's SITL GPS (the Gazebo plugin's default) gives 5 fixes/s: 5 Hz here,
+# so the offboard .tlog holds it as a PX4 log would
 OFFBOARD_STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 100.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0, mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
@@ -187,12 +190,13 @@ class Telemetry:
         """The message(s) of id ``mid`` as of now, encoded with ``mav``; [] if not one we send."""
         p = self.plant
         t_ms = int(round(p.t * 1000.0))
+        t_us = int(round(p.t * 1e6))          # rounded: int() of 7.9999999 s gave 7 999 999 µs
         if mid in STATE_MSGS:
             return [self.state_msgs(mav)[STATE_MSGS[mid]]]
         if mid == mavlink.MAVLINK_MSG_ID_HIGHRES_IMU:
             s = self.measurement()
             acc = specific_force_frd(p, s.q_ned_frd)
-            return [mav.highres_imu_encode(int(p.t * 1e6), *acc, *s.omega_frd_radps, 0.21, 0.0, 0.42,
+            return [mav.highres_imu_encode(t_us, *acc, *s.omega_frd_radps, 0.21, 0.0, 0.42,
                                            1013.25 - 0.12 * (-s.p_ned_m[2]), 0.0, -s.p_ned_m[2],
                                            25.0, 0x1FFF, 0)]
         if mid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
@@ -208,7 +212,7 @@ class Telemetry:
             lat, lon, alt = self.global_position(s.p_ned_m)
             v = s.v_ned_mps
             cog = int(round(math.degrees(math.atan2(v[1], v[0])) % 360 * 100)) if math.hypot(v[0], v[1]) > 0.1 else 65535
-            return [mav.gps_raw_int_encode(int(p.t * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 70, 100,
+            return [mav.gps_raw_int_encode(t_us, mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 70, 100,
                                            int(round(math.hypot(v[0], v[1]) * 100)), cog, 12)]
         if mid == mavlink.MAVLINK_MSG_ID_VFR_HUD:
             s = self.measurement()
@@ -230,7 +234,7 @@ class Telemetry:
         if mid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             lat, lon, alt = self.global_position((0.0, 0.0, 0.0))
             return [mav.home_position_encode(lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
-                                             0.0, 0.0, 0.0, int(p.t * 1e6))]
+                                             0.0, 0.0, 0.0, t_us)]
         if mid == mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET:
             ob = self.onboard
             q = ob.applied_q if ob.applied_q is not None else self.measurement().q_ned_frd
@@ -241,7 +245,7 @@ class Telemetry:
             # the motor commands, as PX4 reports its outputs (not the rotors' lagged thrust)
             pwm = [int(round(thrust_to_pwm(t, p.vehicle.motor_thrust_max_n))) if self.commander.armed else 900
                    for t in p.motor_cmd]
-            return [mav.servo_output_raw_encode(int(p.t * 1e6) & 0xFFFFFFFF, 0, *pwm, *([0] * 4),
+            return [mav.servo_output_raw_encode(t_us & 0xFFFFFFFF, 0, *pwm, *([0] * 4),
                                                 *([0] * 8))]
         if mid == mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
             return [encode_actuator_outputs(mav, p.t, p.motor_cmd, p.vehicle.motor_thrust_max_n,

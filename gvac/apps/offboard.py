@@ -144,6 +144,7 @@ class OffboardNode:
             if msg is not None and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID \
                     and self.trusted(msg):
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+                self.inbox.vehicle = self.target      # its samples are the .tlog's clock
                 pin_peer(self.conn, getattr(msg, "_rx_addr", None))     # it alone, from now on
                 self.found.observe(msg, self.limits.thrust_max_n)
                 self.say(f"[offboard] autopilot {self.target[0]}/{self.target[1]} "
