@@ -101,6 +101,49 @@ def test_after_a_reboot_the_clock_goes_on_from_where_it_stood():
     assert c.now_us() == s + 10_000
 
 
+def test_the_inbox_logs_on_the_vehicles_clock_and_only_its_samples_move_it(tmp_path):
+    """Over loopback UDP: another system's sample leaves the clock alone; the vehicle's first
+    sample anchors it to the wall clock; a frame the process does not decode carries the time
+    of the sample read before it; what the process sends, the newest sample's time."""
+    from mavlink_bridge.link import codec, connect, mavlink2 as m
+    from gvac.apps.inbox import Inbox
+    from sitl_helpers import free_port
+    import socket
+
+    port = free_port()
+    conn = connect(f"udpin:127.0.0.1:{port}", source_system=245, source_component=190)
+    path = tmp_path / "t.tlog"
+    inbox = Inbox(conn, frozenset({m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION}), path)
+    wall = FakeWall()
+    inbox.clock = LogClock(wall)
+    inbox.vehicle = (1, 1)
+    vehicle, other = codec(1, 1), codec(7, 1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def aq(mav, t_ms):
+        return mav.attitude_quaternion_encode(t_ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0).pack(mav)
+
+    def deliver(*frames):
+        sock.sendto(b"".join(frames), ("127.0.0.1", port))
+        assert inbox.recv(2.0) is not None
+
+    try:
+        deliver(aq(other, 50_000))                       # another system: wall clock
+        wall.t += 10.0
+        deliver(aq(vehicle, 1000))                       # the vehicle's first sample: anchor
+        wall.t += 0.001                                  # lockstep: vehicle time runs faster
+        gps = vehicle.gps_raw_int_encode(1_004_000, 3, 0, 0, 0, 70, 100, 0, 65535, 12).pack(vehicle)
+        deliver(gps, aq(vehicle, 1004))                  # GPS raw, logged before the sample
+        conn.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    finally:
+        inbox.close()
+        sock.close()
+        conn.close()
+    got = [(msg.get_type(), round(msg._timestamp - WALL0_S, 6)) for msg in records(path)]
+    assert got == [("ATTITUDE_QUATERNION", 0.0), ("ATTITUDE_QUATERNION", 10.0),
+                   ("GPS_RAW_INT", 10.0), ("ATTITUDE_QUATERNION", 10.004), ("HEARTBEAT", 10.004)]
+
+
 # ---------------------------------------------------------------- a lockstep flight
 def records(path: Path) -> list:
     mlog = mavutil.mavlink_connection(str(path))
