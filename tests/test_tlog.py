@@ -201,10 +201,11 @@ def test_lockstep_tlog_spans_the_flights_sim_time_not_its_wall_time(lockstep_fli
     sim_s = (aq[-1].time_boot_ms - t0_ms) / 1000.0
     span_s = stamps[-1] - stamps[0]
     # the span is the sim time of the samples, plus the wall time logged before the vehicle's
-    # first sample on the log clock (the wait for its HEARTBEAT, sent once a second), and
-    # nothing after the last sample: the clock stands still when no sample comes
+    # first sample on the log clock (the wait for its HEARTBEAT, sent once a second: at most
+    # 1 s, and 0.5 s more for a process not scheduled on a busy 2-core machine), and nothing
+    # after the last sample: the clock stands still when no sample comes
     before_s = offset + t0_ms / 1000.0 - stamps[0]
-    assert 0.0 <= before_s <= 1.1
+    assert 0.0 <= before_s <= 1.0 + 0.5
     assert stamps[-1] - aq[-1]._timestamp <= 1e-3
     assert abs(span_s - (sim_s + before_s)) <= 1e-3
     # lockstep ran faster than real time: from the arming's ACK to the landing's, the log
@@ -215,7 +216,10 @@ def test_lockstep_tlog_spans_the_flights_sim_time_not_its_wall_time(lockstep_fli
     print(f"tlog: {len(msgs)} messages; span {span_s:.3f} s = {sim_s:.3f} s of samples + {before_s:.3f} s "
           f"before the first; armed to land: {flight_sim_s:.3f} s on the log clock, {flight_wall_s:.3f} s "
           f"of wall clock ({flight_sim_s / flight_wall_s:.1f}x real time)")
-    assert 6.0 - 0.5 <= flight_sim_s <= 6.0 + 0.1      # the scenario's 6 s (from its start after arming)
+    # the scenario's 6 s: it starts at the first sample after the arming's ACK and NAV_LAND's
+    # ACK comes a few samples (4 ms each) after its end, or after a resend (0.3 s of wall
+    # clock, during which lockstep time stands still)
+    assert abs(flight_sim_s - 6.0) <= 0.1
     assert flight_wall_s < flight_sim_s
     met = json.loads((lockstep_flight["out"] / "metrics.json").read_text())
     assert met["transport"]["late_or_missing_setpoints"] == 0    # GPS_RAW_INT costs no sample
