@@ -21,6 +21,7 @@ SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR
            | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
            | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
+PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 BATTERY_MV = 16200         # 4S, as the SYS_STATUS of PX4's SITL
 
 # PX4's onboard-link defaults [Hz] (SPEC §6) and a lighter ground-station set
@@ -196,9 +197,12 @@ class Telemetry:
                                            1013.25 - 0.12 * (-s.p_ned_m[2]), 0.0, -s.p_ned_m[2],
                                            25.0, 0x1FFF, 0)]
         if mid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            # present, enabled and healthy: the SITL's sensors are simulated and never fail
-            return [mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 100, BATTERY_MV, 1000, 100,
-                                          0, 0, 0, 0, 0, 0)]
+            # present, enabled and healthy: the SITL's sensors are simulated and never fail; the
+            # pre-arm bit as PX4's commander sets it (healthy when arming would pass, and when
+            # armed), which MAVSDK reads as Health.is_armable
+            ok = PREARM if self.commander.armed or not self.commander.failsafe else 0
+            return [mav.sys_status_encode(SENSORS | PREARM, SENSORS | PREARM, SENSORS | ok, 100,
+                                          BATTERY_MV, 1000, 100, 0, 0, 0, 0, 0, 0)]
         if mid == mavlink.MAVLINK_MSG_ID_BATTERY_STATUS:
             cell = BATTERY_MV // 4
             return [mav.battery_status_encode(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,

@@ -1,0 +1,318 @@
+"""Issue 10, item 5: a real, independent MAVLink client from PyPI against the SITL's PX4
+personality. MAVSDK's Python package (``mavsdk`` 4.x, the native binding: the C++ library is
+loaded in process through ctypes, there is no mavsdk_server subprocess any more) listens where
+the SITL's offboard link sends, as it listens for PX4 SITL on 14540, and reads parameters and
+telemetry and flies offboard. Each test starts its own SITL on free ports, so tests can run side
+by side; every await has a timeout, so a hang fails fast."""
+import asyncio
+import math
+import os
+import socket
+import time
+
+import pytest
+
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.telemetry import (FixType, FlightMode, LandedState, StatusTextType,
+                                                  TelemetryAsync)
+
+from sitl_helpers import Sitl, listen, wait_msg
+from sitl_plant.params import INT32, REAL32
+
+HOME = (47.397742, 8.545594, 488.0)          # PX4 SITL's default home, the SITL's too
+STEP = 5.0                                   # seconds: the timeout of any one await
+
+
+def wait(aw, timeout: float = STEP):
+    return asyncio.wait_for(aw, timeout)
+
+
+def native_threads() -> int:
+    """Threads of this process, native ones included (MAVSDK's io and callback threads)."""
+    return len(os.listdir("/proc/self/task"))
+
+
+def sitl_param_table(vehicle):
+    """The SITL's parameter table, built here from sitl_plant.params (not read over the wire)."""
+    from flight_common.px4_loops import Px4Gains
+    from sitl_plant.commander import Commander, CommanderSettings
+    from sitl_plant.onboard import OnboardLoops
+    from sitl_plant.params import Params
+    from sitl_plant.plant import Plant
+
+    plant = Plant(vehicle)
+    commander = Commander(CommanderSettings(), now=lambda: plant.t, where=plant.true_state)
+    return Params(commander, OnboardLoops(plant, Px4Gains(), commander), 1)
+
+
+class Client:
+    """MAVSDK as a ground station listening on ``port``; the plugins this module uses. Leaving the
+    ``async with`` destroys the plugins, then the Mavsdk instance (its threads and its socket)."""
+
+    def __init__(self, port: int):
+        self.port = port
+
+    async def __aenter__(self):
+        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        self.mavsdk = Mavsdk(cfg)
+        self.plugins = []
+        try:
+            await wait(self.mavsdk.add_any_connection(f"udpin://127.0.0.1:{self.port}"))
+            self.system = await wait(self.mavsdk.first_autopilot(timeout_s=STEP), STEP + 1)
+            assert self.system is not None, "MAVSDK found no autopilot"
+            for name, cls in (("param", ParamAsync), ("telemetry", TelemetryAsync),
+                              ("action", ActionAsync), ("offboard", OffboardAsync)):
+                setattr(self, name, cls(self.system))
+                self.plugins.append(getattr(self, name))
+            self.texts = []                  # every STATUSTEXT of the session, as MAVSDK got it
+            self._texts = asyncio.create_task(self._collect_texts())
+        except BaseException:
+            await self.__aexit__()
+            raise
+        return self
+
+    async def _collect_texts(self):
+        async for text in self.telemetry.subscribe_status_text():
+            self.texts.append((text.type, text.text))
+
+    async def __aexit__(self, *exc):
+        task = getattr(self, "_texts", None)
+        if task is not None:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+        for p in self.plugins:
+            p.destroy()
+        self.mavsdk.destroy()
+
+    async def until(self, stream, cond, timeout: float = STEP):
+        """The first value of a telemetry subscription that satisfies ``cond``."""
+        async def first():
+            async for v in stream:
+                if cond(v):
+                    return v
+        try:
+            return await wait(first(), timeout)
+        finally:
+            await stream.aclose()
+
+    async def sim_time(self) -> float:
+        """The SITL's time of its latest sample [s] (ATTITUDE's time_boot_ms, as MAVSDK gives it)."""
+        a = await self.until(self.telemetry.subscribe_attitude_euler(), lambda a: a.timestamp_us > 0)
+        return a.timestamp_us / 1e6
+
+
+def session(sitl, body, timeout: float):
+    """Run ``body(client)`` against ``sitl`` in a fresh event loop; afterwards MAVSDK's threads
+    are gone and its port is free again (nothing of it outlives the test)."""
+    threads0 = native_threads()
+
+    async def main():
+        async with Client(sitl.port) as client:
+            result = await body(client)
+            await asyncio.sleep(0.1)                 # the last STATUSTEXTs
+            warnings = [t for t in client.texts if t[0] >= StatusTextType.WARNING]
+            assert warnings == [], warnings          # nothing MAVSDK did drew a warning
+            result["texts"] = [t[1] for t in client.texts]
+            return result
+    result = asyncio.run(asyncio.wait_for(main(), timeout))
+    deadline = time.monotonic() + 2.0
+    while native_threads() > threads0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert native_threads() <= threads0, "MAVSDK left threads running"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", sitl.port))          # MAVSDK's socket is closed
+    return result
+
+
+def assert_ordinary(stats):
+    """MAVSDK's traffic is ordinary: nothing rejected, nothing counted as hostile."""
+    c = stats["counters"]
+    assert stats["rejected"] == 0, stats
+    for kind in ("malformed", "bad_signature", "unknown_message", "wrong_target", "invalid_field",
+                 "peer_refused"):
+        assert c[kind] == 0, (kind, c)
+    assert c["rx_messages"] > 0
+    print("SITL counters over the MAVSDK session:", {k: v for k, v in c.items() if v})
+
+
+@pytest.mark.slow
+def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
+    table = sitl_param_table(vehicle)
+    want_int = {d.name for d in table.defs if d.ptype == INT32}
+    want_float = {d.name for d in table.defs if d.ptype == REAL32}
+    assert len(want_int) + len(want_float) == len(table) == 31
+
+    async def body(c):
+        t0 = time.monotonic()
+        all_params = await wait(c.param.get_all_params(), 10)
+        fetch_s = time.monotonic() - t0
+        got = {
+            "int": {p.name: p.value for p in all_params.int_params},
+            "float": {p.name: p.value for p in all_params.float_params},
+            "custom": [p.name for p in all_params.custom_params],
+            "autostart": await wait(c.param.get_param_int("SYS_AUTOSTART")),
+            "sys_id": await wait(c.param.get_param_int("MAV_SYS_ID")),
+            "rollrate_p": await wait(c.param.get_param_float("MC_ROLLRATE_P")),
+            "disarm_land": await wait(c.param.get_param_float("COM_DISARM_LAND")),
+            "fetch_s": fetch_s,
+        }
+        await wait(c.param.set_param_float("MC_ROLLRATE_P", 0.18))
+        got["rollrate_p_after"] = await wait(c.param.get_param_float("MC_ROLLRATE_P"))
+        return got
+
+    with Sitl(tmp_path) as sitl:
+        got = session(sitl, body, 40)
+        # the set took effect in the SITL: a ground station on the other link reads it back
+        gcs = listen(sitl.gcs_port)
+        wait_msg(gcs, "HEARTBEAT")                 # udpin: learn where the SITL sends from
+        gcs.mav.param_request_read_send(1, 1, b"MC_ROLLRATE_P", -1)
+        echoed = wait_msg(gcs, "PARAM_VALUE", lambda p: p.param_id == "MC_ROLLRATE_P").param_value
+        stats = sitl.stop()
+    assert set(got["int"]) == want_int and set(got["float"]) == want_float and got["custom"] == []
+    assert len(got["int"]) + len(got["float"]) == len(table)
+    assert got["fetch_s"] < 2.0
+    # integers decoded from PX4's bytewise encoding, floats as REAL32
+    assert got["int"]["SYS_AUTOSTART"] == got["autostart"] == 4001
+    assert got["int"]["MAV_SYS_ID"] == got["sys_id"] == 1
+    assert got["int"]["MAV_TYPE"] == 2                                  # MAV_TYPE_QUADROTOR
+    assert got["float"]["MC_ROLLRATE_P"] == pytest.approx(0.15, abs=1e-6)
+    assert got["rollrate_p"] == pytest.approx(0.15, abs=1e-6)
+    assert got["disarm_land"] == pytest.approx(2.0)
+    assert got["float"]["MC_ROLLRATE_MAX"] == pytest.approx(220.0, abs=1e-4)   # deg/s, PX4's unit
+    for d in table.defs:
+        if d.ptype == REAL32:
+            assert got["float"][d.name] == pytest.approx(d.get(), rel=1e-6, abs=1e-7), d.name
+    assert got["rollrate_p_after"] == pytest.approx(0.18, abs=1e-6)
+    assert echoed == pytest.approx(0.18, abs=1e-6)
+    assert stats["counters"]["params_set"] == 1
+    assert_ordinary(stats)
+
+
+@pytest.mark.slow
+def test_mavsdk_telemetry_of_the_vehicle_at_rest(tmp_path):
+    async def body(c):
+        t = c.telemetry
+        pos = await c.until(t.subscribe_position(), lambda p: math.isfinite(p.latitude_deg))
+        return {
+            "position": pos,
+            "home": await c.until(t.subscribe_home(), lambda h: math.isfinite(h.latitude_deg)),
+            "euler": await c.until(t.subscribe_attitude_euler(), lambda a: a.timestamp_us > 0),
+            "health": await c.until(t.subscribe_health(), lambda h: h.is_home_position_ok
+                                    and h.is_gyrometer_calibration_ok),
+            "mode": await c.until(t.subscribe_flight_mode(), lambda m: True),
+            "armed": await c.until(t.subscribe_armed(), lambda a: True),
+            "landed": await c.until(t.subscribe_landed_state(), lambda s: s != LandedState.UNKNOWN),
+            "gps": await c.until(t.subscribe_gps_info(), lambda g: True),
+            "battery": await c.until(t.subscribe_battery(), lambda b: b.voltage_v > 0),
+            "vel": await c.until(t.subscribe_velocity_ned(), lambda v: True),
+        }
+
+    with Sitl(tmp_path) as sitl:
+        got = session(sitl, body, 40)
+        stats = sitl.stop()
+    p, h, e, hl = got["position"], got["home"], got["euler"], got["health"]
+    # on the ground at rest (the paper scenario: no noise): altitude 0 to GLOBAL_POSITION_INT's mm
+    assert abs(p.relative_altitude_m) <= 2e-3
+    assert p.absolute_altitude_m == pytest.approx(HOME[2], abs=2e-3)
+    assert (p.latitude_deg, p.longitude_deg) == pytest.approx(HOME[:2], abs=2e-7)
+    assert (h.latitude_deg, h.longitude_deg, h.absolute_altitude_m) == pytest.approx(HOME, abs=2e-7 + 1e-4)
+    assert h.relative_altitude_m == pytest.approx(0.0, abs=1e-3)
+    assert abs(e.roll_deg) < 0.1 and abs(e.pitch_deg) < 0.1 and abs(e.yaw_deg) < 0.1
+    v = got["vel"]
+    assert max(abs(v.north_m_s), abs(v.east_m_s), abs(v.down_m_s)) < 0.02
+    assert (hl.is_gyrometer_calibration_ok, hl.is_accelerometer_calibration_ok,
+            hl.is_magnetometer_calibration_ok) == (True, True, True)
+    assert hl.is_local_position_ok and hl.is_global_position_ok and hl.is_home_position_ok
+    assert hl.is_armable          # SYS_STATUS's pre-arm bit, as PX4's commander reports it
+    assert got["mode"] == FlightMode.HOLD and stats["flight_mode"] == "AUTO.LOITER"
+    assert got["armed"] is False and got["landed"] == LandedState.ON_GROUND
+    assert got["gps"].fix_type == FixType.FIX_3D and got["gps"].num_satellites >= 8
+    assert got["battery"].voltage_v == pytest.approx(16.2, abs=0.01)
+    assert got["battery"].remaining_percent == pytest.approx(100.0)
+    assert_ordinary(stats)
+
+
+def climb_with_drag(vehicle, a_free: float, duration: float) -> float:
+    """Height gained from rest in ``duration`` at a_free less the vertical drag (linear and
+    quadratic, the vehicle's coefficients), integrated at 1 ms."""
+    kl, kq, m = vehicle.drag_linear_nspm[2], vehicle.drag_quadratic_ns2pm2[2], vehicle.mass_kg
+    v = z = 0.0
+    for _ in range(max(int(duration / 1e-3), 0)):
+        v += (a_free - (kl * v + kq * v * v) / m) * 1e-3
+        z += v * 1e-3
+    return z
+
+
+HOVER = 1.79 * 9.8 / 32.0           # this vehicle's hover thrust, normalised: 0.548
+CLIMB = 0.62                         # thrust during the climb
+
+
+@pytest.mark.slow
+def test_mavsdk_flies_offboard_climbs_lands_and_disarms(tmp_path, vehicle):
+    """Arm, OFFBOARD with an attitude setpoint at hover thrust (stays on the ground), a climb at
+    a thrust above hover for ~1.5 s bounded by physics, then HOLD, LAND, and the disarm after
+    COM_DISARM_LAND. Times are the SITL's own (sample stamps), so a loaded machine that slows the
+    real-time SITL does not break the bounds."""
+    assert HOVER == pytest.approx(0.548, abs=1e-3)
+
+    async def body(c):
+        t, off, out = c.telemetry, c.offboard, {}
+        await c.until(t.subscribe_health(), lambda h: h.is_armable)
+        await wait(c.action.arm())
+        out["armed"] = await c.until(t.subscribe_armed(), lambda a: a)
+        await wait(off.set_attitude(Attitude(0.0, 0.0, 0.0, HOVER)))
+        await wait(off.start())
+        out["mode"] = await c.until(t.subscribe_flight_mode(), lambda m: m == FlightMode.OFFBOARD)
+        await asyncio.sleep(0.5)
+        out["alt_hover"] = (await wait(t.position())).relative_altitude_m
+        t0 = await c.sim_time()
+        await wait(off.set_attitude(Attitude(0.0, 0.0, 0.0, CLIMB)))
+        await asyncio.sleep(1.5)
+        t1 = await c.sim_time()
+        p1 = await wait(t.position())
+        out["climb"] = (t1 - t0, p1.relative_altitude_m - out["alt_hover"])
+        out["euler"] = await wait(t.attitude_euler())
+        out["in_air"] = await wait(t.in_air())
+        await wait(off.stop())
+        out["after_stop"] = await c.until(t.subscribe_flight_mode(), lambda m: m != FlightMode.OFFBOARD)
+        await wait(c.action.land())
+        out["landing"] = await c.until(t.subscribe_flight_mode(), lambda m: m == FlightMode.LAND)
+        # the touch-down as PX4 says it (MAVSDK 4.1 hands landed_state over at 1 Hz only, though
+        # EXTENDED_SYS_STATE arrives at 5 Hz: too coarse to time the disarm)
+        await c.until(t.subscribe_status_text(), lambda s: s.text == "Landing detected", 15)
+        t_landed = await c.sim_time()
+        await c.until(t.subscribe_armed(), lambda a: not a, 10)
+        out["disarm_after_s"] = await c.sim_time() - t_landed
+        out["alt_end"] = (await wait(t.position())).relative_altitude_m
+        out["landed_end"] = await c.until(t.subscribe_landed_state(), lambda s: True)
+        return out
+
+    with Sitl(tmp_path) as sitl:
+        got = session(sitl, body, 50)
+        stats = sitl.stop()
+    assert got["armed"] and got["mode"] == FlightMode.OFFBOARD
+    assert abs(got["alt_hover"]) < 2e-3           # hover thrust does not lift it off
+    dt, rise = got["climb"]
+    m, thrust_max = vehicle.mass_kg, 4 * vehicle.motor_thrust_max_n
+    a_free = (CLIMB * thrust_max - m * vehicle.gravity_mps2) / m              # 1.28 m/s²
+    lag = 0.15          # motor lag (0.02 s), the setpoint's trip, the samples' ages
+    lower = climb_with_drag(vehicle, a_free, dt - lag)      # the thrust excess against drag, late
+    upper = 0.5 * a_free * (dt + 0.04) ** 2                 # free acceleration, early
+    print(f"climb: {rise:.3f} m in {dt:.3f} s of sim time; bounds [{lower:.3f}, {upper:.3f}]")
+    assert 1.2 <= dt <= 2.5
+    assert lower <= rise <= upper
+    e = got["euler"]
+    assert abs(e.roll_deg) < 1.0 and abs(e.pitch_deg) < 1.0 and abs(e.yaw_deg) < 1.0
+    assert got["in_air"]
+    assert got["after_stop"] == FlightMode.HOLD and got["landing"] == FlightMode.LAND
+    # COM_DISARM_LAND = 2 s after the touch-down; the HEARTBEAT that says so goes out at once
+    print(f"disarmed {got['disarm_after_s']:.3f} s of sim time after 'Landing detected'")
+    assert 1.9 <= got["disarm_after_s"] <= 2.1
+    assert abs(got["alt_end"]) < 2e-3 and got["landed_end"] == LandedState.ON_GROUND
+    assert stats["armed"] is False and stats["failsafe"] is False
+    assert got["texts"] == ["Armed", "Landing detected", "Disarmed by landing"]
+    assert stats["counters"]["setpoints_applied"] > 0
+    assert_ordinary(stats)
