@@ -14,7 +14,7 @@ import pytest
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
+from mavsdk.asyncio.plugins.offboard import Attitude, AttitudeRate, OffboardAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import (FixType, FlightMode, LandedState, StatusTextType,
                                                   TelemetryAsync)
@@ -97,6 +97,13 @@ class Client:
             return await wait(first(), timeout)
         finally:
             await stream.aclose()
+
+    async def text(self, wanted: str, timeout: float = STEP) -> None:
+        """Until the STATUSTEXT ``wanted`` has arrived (at any time in the session)."""
+        async def seen():
+            while all(t[1] != wanted for t in self.texts):
+                await asyncio.sleep(0.005)
+        await wait(seen(), timeout)
 
     async def sim_time(self) -> float:
         """The SITL's time of its latest sample [s] (ATTITUDE's time_boot_ms, as MAVSDK gives it)."""
@@ -246,8 +253,26 @@ def climb_with_drag(vehicle, a_free: float, duration: float) -> float:
     return z
 
 
+def yaw_turn(vehicle, rate_deg_s: float, duration: float) -> float:
+    """Degrees of yaw in ``duration`` after a yaw-rate step, from hover in the air: the SITL's
+    plant and PX4's rate loop (default gains) run here, in process."""
+    from flight_common import frames
+    from flight_common.px4_loops import Px4Gains, RateLoop
+    from sitl_plant.plant import Plant
+
+    p, loop = Plant(vehicle), RateLoop(Px4Gains(), vehicle)
+    hover = vehicle.mass_kg * vehicle.gravity_mps2
+    p.x[2], p.motors = -10.0, [hover / 4] * 4
+    for _ in range(max(int(round(duration / p.dt)), 0)):
+        torque, _ = loop.torque((0.0, 0.0, math.radians(rate_deg_s)), p.x[10:13], p.dt)
+        p.command_wrench(hover, torque)
+        p.step()
+    return math.degrees(frames.quat_to_euler(tuple(p.x[6:10]))[2])
+
+
 HOVER = 1.79 * 9.8 / 32.0           # this vehicle's hover thrust, normalised: 0.548
 CLIMB = 0.62                         # thrust during the climb
+YAW_RATE = 30.0                      # deg/s, the body-rate setpoint after it
 
 
 @pytest.mark.slow
@@ -276,13 +301,22 @@ def test_mavsdk_flies_offboard_climbs_lands_and_disarms(tmp_path, vehicle):
         out["climb"] = (t1 - t0, p1.relative_altitude_m - out["alt_hover"])
         out["euler"] = await wait(t.attitude_euler())
         out["in_air"] = await wait(t.in_air())
+        # body rates: yaw at YAW_RATE deg/s at hover thrust, through the SITL's rate loop
+        a0 = await c.until(t.subscribe_attitude_euler(), lambda a: a.timestamp_us > 0)
+        await wait(off.set_attitude_rate(AttitudeRate(0.0, 0.0, YAW_RATE, HOVER)))
+        await asyncio.sleep(1.0)
+        a1 = await c.until(t.subscribe_attitude_euler(), lambda a: a.timestamp_us > 0)
+        out["yaw"] = ((a1.timestamp_us - a0.timestamp_us) / 1e6, (a1.yaw_deg - a0.yaw_deg) % 360.0,
+                      max(abs(a1.roll_deg), abs(a1.pitch_deg)))
+        out["active"] = await wait(off.is_active())
         await wait(off.stop())
+        out["active_after"] = await wait(off.is_active())
         out["after_stop"] = await c.until(t.subscribe_flight_mode(), lambda m: m != FlightMode.OFFBOARD)
         await wait(c.action.land())
         out["landing"] = await c.until(t.subscribe_flight_mode(), lambda m: m == FlightMode.LAND)
         # the touch-down as PX4 says it (MAVSDK 4.1 hands landed_state over at 1 Hz only, though
         # EXTENDED_SYS_STATE arrives at 5 Hz: too coarse to time the disarm)
-        await c.until(t.subscribe_status_text(), lambda s: s.text == "Landing detected", 15)
+        await c.text("Landing detected", 15)
         t_landed = await c.sim_time()
         await c.until(t.subscribe_armed(), lambda a: not a, 10)
         out["disarm_after_s"] = await c.sim_time() - t_landed
@@ -307,6 +341,15 @@ def test_mavsdk_flies_offboard_climbs_lands_and_disarms(tmp_path, vehicle):
     e = got["euler"]
     assert abs(e.roll_deg) < 1.0 and abs(e.pitch_deg) < 1.0 and abs(e.yaw_deg) < 1.0
     assert got["in_air"]
+    yaw_dt, turned, tilt = got["yaw"]
+    # PX4's default yaw-rate gains on this vehicle's yaw authority: a slow step response (about
+    # half the commanded 30 deg in the first second), the same as in process
+    lo, hi = yaw_turn(vehicle, YAW_RATE, yaw_dt - lag), yaw_turn(vehicle, YAW_RATE, yaw_dt + 0.04)
+    print(f"yaw: {turned:.2f} deg in {yaw_dt:.3f} s at {YAW_RATE} deg/s; in process "
+          f"{yaw_turn(vehicle, YAW_RATE, yaw_dt):.2f}, bounds [{lo:.2f}, {hi:.2f}]; tilt {tilt:.2f} deg")
+    assert lo <= turned <= hi
+    assert tilt < 2.0
+    assert got["active"] is True and got["active_after"] is False
     assert got["after_stop"] == FlightMode.HOLD and got["landing"] == FlightMode.LAND
     # COM_DISARM_LAND = 2 s after the touch-down; the HEARTBEAT that says so goes out at once
     print(f"disarmed {got['disarm_after_s']:.3f} s of sim time after 'Landing detected'")
