@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import re
+import select
 import signal
 import socket
 import subprocess
@@ -132,3 +133,50 @@ class RateStreamer(threading.Thread):
     def stop(self):
         self.running = False
         self.join(timeout=1)
+
+
+class Tap(threading.Thread):
+    """A loopback relay between the SITL's offboard link and a client (which listens on
+    ``client_port`` instead of ``sitl.port``) that reads what passes: the client's commands and
+    the SITL's COMMAND_ACKs, to check what a third-party client asks and gets."""
+
+    def __init__(self, sitl: "Sitl"):
+        super().__init__(daemon=True)
+        self.client_port = free_port()
+        self.to_client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.to_client.bind(("127.0.0.1", 0))
+        self.from_sitl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.from_sitl.bind(("127.0.0.1", sitl.port))
+        self.commands: list[tuple[int, tuple]] = []       # (command, params) the client sent
+        self.acks: list[tuple[int, int]] = []             # (command, result) the SITL sent
+        self.sent_types: dict[str, int] = {}              # message types the client sent
+        self.running = True
+        self.start()
+
+    def run(self):
+        up, down = mavutil.mavlink.MAVLink(None), mavutil.mavlink.MAVLink(None)
+        up.robust_parsing = down.robust_parsing = True
+        sitl_addr = None
+        while self.running:
+            ready, _, _ = select.select([self.from_sitl, self.to_client], [], [], 0.05)
+            for sock in ready:
+                data, addr = sock.recvfrom(65535)
+                if sock is self.from_sitl:
+                    sitl_addr = addr
+                    self.to_client.sendto(data, ("127.0.0.1", self.client_port))
+                    for m in down.parse_buffer(data) or []:
+                        if m.get_type() == "COMMAND_ACK":
+                            self.acks.append((m.command, m.result))
+                elif sitl_addr is not None:
+                    self.from_sitl.sendto(data, sitl_addr)
+                    for m in up.parse_buffer(data) or []:
+                        kind = m.get_type()
+                        self.sent_types[kind] = self.sent_types.get(kind, 0) + 1
+                        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+                            self.commands.append((m.command, (m.param1, m.param2)))
+
+    def stop(self):
+        self.running = False
+        self.join(timeout=1)
+        self.to_client.close()
+        self.from_sitl.close()

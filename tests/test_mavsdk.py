@@ -19,10 +19,11 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import (FixType, FlightMode, LandedState, StatusTextType,
                                                   TelemetryAsync)
 
-from sitl_helpers import Sitl, listen, wait_msg
+from sitl_helpers import Sitl, Tap, listen, mavutil, wait_msg
 from sitl_plant.params import INT32, REAL32
 
 HOME = (47.397742, 8.545594, 488.0)          # PX4 SITL's default home, the SITL's too
+MAV_RESULT_ACCEPTED = mavutil.mavlink.MAV_RESULT_ACCEPTED
 STEP = 5.0                                   # seconds: the timeout of any one await
 
 
@@ -112,25 +113,36 @@ class Client:
 
 
 def session(sitl, body, timeout: float):
-    """Run ``body(client)`` against ``sitl`` in a fresh event loop; afterwards MAVSDK's threads
-    are gone and its port is free again (nothing of it outlives the test)."""
+    """Run ``body(client)`` against ``sitl`` in a fresh event loop, MAVSDK behind a Tap (which
+    records its commands and the SITL's ACKs); afterwards MAVSDK's threads are gone and its port
+    is free again (nothing of it outlives the test)."""
     threads0 = native_threads()
+    tap = Tap(sitl)
 
     async def main():
-        async with Client(sitl.port) as client:
+        async with Client(tap.client_port) as client:
             result = await body(client)
-            await asyncio.sleep(0.1)                 # the last STATUSTEXTs
+            await asyncio.sleep(0.1)                 # the last STATUSTEXTs and ACKs
             warnings = [t for t in client.texts if t[0] >= StatusTextType.WARNING]
             assert warnings == [], warnings          # nothing MAVSDK did drew a warning
             result["texts"] = [t[1] for t in client.texts]
             return result
-    result = asyncio.run(asyncio.wait_for(main(), timeout))
+    try:
+        result = asyncio.run(asyncio.wait_for(main(), timeout))
+    finally:
+        tap.stop()
     deadline = time.monotonic() + 2.0
     while native_threads() > threads0 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert native_threads() <= threads0, "MAVSDK left threads running"
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", sitl.port))          # MAVSDK's socket is closed
+        s.bind(("127.0.0.1", tap.client_port))   # MAVSDK's socket is closed
+    # every command MAVSDK sent was answered, and accepted
+    sent = sorted(c for c, _ in tap.commands)
+    print("MAVSDK sent", tap.sent_types, "commands", tap.commands)
+    assert sent == sorted(c for c, _ in tap.acks), (tap.commands, tap.acks)
+    assert all(r == MAV_RESULT_ACCEPTED for _, r in tap.acks), tap.acks
+    result["commands"] = tap.commands
     return result
 
 
@@ -180,6 +192,7 @@ def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
         stats = sitl.stop()
     assert set(got["int"]) == want_int and set(got["float"]) == want_float and got["custom"] == []
     assert len(got["int"]) + len(got["float"]) == len(table)
+    print(f"get_all_params: {len(table)} parameters in {got['fetch_s'] * 1e3:.1f} ms")
     assert got["fetch_s"] < 2.0
     # integers decoded from PX4's bytewise encoding, floats as REAL32
     assert got["int"]["SYS_AUTOSTART"] == got["autostart"] == 4001
@@ -314,8 +327,8 @@ def test_mavsdk_flies_offboard_climbs_lands_and_disarms(tmp_path, vehicle):
         out["after_stop"] = await c.until(t.subscribe_flight_mode(), lambda m: m != FlightMode.OFFBOARD)
         await wait(c.action.land())
         out["landing"] = await c.until(t.subscribe_flight_mode(), lambda m: m == FlightMode.LAND)
-        # the touch-down as PX4 says it (MAVSDK 4.1 hands landed_state over at 1 Hz only, though
-        # EXTENDED_SYS_STATE arrives at 5 Hz: too coarse to time the disarm)
+        # the touch-down as PX4 says it; landed_state is too coarse to time the disarm by, since
+        # MAVSDK sets EXTENDED_SYS_STATE to 1 Hz on connect (SET_MESSAGE_INTERVAL 245, 1e6 µs)
         await c.text("Landing detected", 15)
         t_landed = await c.sim_time()
         await c.until(t.subscribe_armed(), lambda a: not a, 10)
