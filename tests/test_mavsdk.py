@@ -46,7 +46,7 @@ def sitl_param_table(vehicle):
 
     plant = Plant(vehicle)
     commander = Commander(CommanderSettings(), now=lambda: plant.t, where=plant.true_state)
-    return Params(commander, OnboardLoops(plant, Px4Gains(), commander), 1)
+    return Params.px4(commander, OnboardLoops(plant, Px4Gains(), commander), 1)
 
 
 class Client:
