@@ -14,6 +14,8 @@ targets, reduced to what this vehicle needs (docs/ardupilot.md says what is left
   1/clamp(cos(target tilt), 0.1, 1), and the inverted-flight factor clamp(10 cos(tilt), 0, 1)
   (AC_AttitudeControl_Multi::get_throttle_boosted); else a climb rate flown by a vertical
   velocity PI (PSC_VELZ_P) with the same boost.
+- On the ground the attitude target follows the vehicle (ArduCopter relaxes its attitude
+  controller while landed), so rates asked before lift-off do not wind up an attitude error.
 - GUID_TIMEOUT: no target for that long, and the vehicle levels (identity attitude target,
   as ModeGuided's attitude_quat.initialise()), rates zero, climb rate zero, in GUIDED.
 The other modes (hold, take-off, land, RTL) fly the PX4 personality's position cascade.
@@ -120,6 +122,8 @@ class ArduOnboard(OnboardLoops):
             if c.setpoint_rx_t is not None and p.t - c.setpoint_rx_t > c.ardu.guid_timeout_s:
                 setpoint = LEVEL
             s = p.true_state()
+            if p.landed:          # on the ground the target stays with the vehicle (relaxed)
+                self.att.follow(s.q_ned_frd)
             thrust, torque, rates = self.att.run(setpoint, s.q_ned_frd, s.omega_frd_radps, s.v_ned_mps,
                                                  p.dt, p.landed)
             if p.landed and thrust < p.vehicle.mass_kg * p.vehicle.gravity_mps2 and not setpoint.use_thrust:

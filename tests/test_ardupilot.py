@@ -223,3 +223,29 @@ def test_guid_options_left_changed_by_a_crash_is_restored(tmp_path):
     assert "GUID_OPTIONS restored to 0 (left changed by an earlier run" in out
     assert "GUID_OPTIONS 0 → 8" in out and r.returncode == 0, out[-3000:]
     assert final.param_value == 0.0 and not (state / "ardupilot-sys1-guid-options.json").exists()
+
+
+def test_fly_refuses_the_torque_path_on_ardupilot(tmp_path):
+    r = gvac("fly", "--autopilot", "ardupilot", "--out", str(tmp_path / "a"))
+    assert r.returncode == 2 and "--autopilot ardupilot needs --output rates" in r.stderr
+    assert not (tmp_path / "a").exists()
+
+
+@pytest.mark.slow
+def test_fly_the_article_scenario_on_ardupilot_in_lockstep(tmp_path):
+    """Issue 10: `gvac fly --autopilot ardupilot --output rates --scenario paper --lockstep`
+    (the controller by default tuned-ardupilot, whose lead inverts ArduCopter's attitude
+    controller): z ≤ 5e-3 m and angles ≤ 3e-2 rad after 10 s; every one of the 7 501 samples
+    of the 30 s at 250 Hz answered in lockstep, none late."""
+    r = gvac("fly", "--autopilot", "ardupilot", "--output", "rates", "--scenario", "paper", "--lockstep",
+             "--port", "0", "--out", str(tmp_path), timeout=400)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    met = json.loads((tmp_path / "metrics.json").read_text())
+    assert met["controller"] == "tuned-ardupilot"
+    ch = met["channels"]
+    assert ch["z"]["max_abs_after_settle"] <= 5e-3
+    for c in ("roll", "pitch", "yaw"):
+        assert ch[c]["max_abs_after_settle"] <= 3e-2, c
+    t = met["transport"]
+    assert t["cycles"] == 7501 and t["late_or_missing_setpoints"] == 0 and t["rejected_messages"] == 0
+    assert "GUID_OPTIONS restored to 0" in r.stdout

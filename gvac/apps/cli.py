@@ -19,8 +19,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     _add_config_dir(p)
     p.add_argument("--scenario", default="paper", help="scenario preset name or YAML path")
     p.add_argument("--controller", default=None,
-                   help="controller preset name or YAML path (default: tuned, or tuned-rates "
-                        "with --output rates)")
+                   help="controller preset name or YAML path (default: tuned, or with --output "
+                        "rates tuned-rates, tuned-ardupilot on ArduPilot)")
     p.add_argument("--vehicle", default="default", help="vehicle preset name or YAML path")
     p.add_argument("--physics-rate", type=float, default=None, metavar="HZ",
                    help="physics rate (default: the scenario's, 1000 Hz)")
@@ -31,7 +31,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def default_controller(args) -> str:
     """The preset for the chosen output when none is given."""
     if args.controller is None:
-        args.controller = "tuned-rates" if getattr(args, "output", "torque") == "rates" else "tuned"
+        args.controller_defaulted = True
+        rates = getattr(args, "output", "torque") == "rates"
+        ap = getattr(args, "autopilot", "px4") == "ardupilot"
+        args.controller = ("tuned-ardupilot" if ap else "tuned-rates") if rates else "tuned"
     return args.controller
 
 
@@ -154,6 +157,9 @@ def cmd_offboard(args) -> int:
                            spin_s=args.spin_ms / 1000.0, command_deadline_s=args.command_deadline,
                            takeover=not args.no_takeover,
                            **({"state_dir": Path(args.state_dir)} if args.state_dir else {}))
+    if getattr(args, "controller_defaulted", False) and args.output == "rates":
+        from . import config
+        opts.ardupilot_controller = config.load("controller", "tuned-ardupilot")
     try:
         node = OffboardNode(vehicle, ctrl, scen, opts, args.control_rate or scen.control_rate_hz)
     except (LinkError, ValueError) as e:
@@ -168,6 +174,8 @@ def cmd_offboard(args) -> int:
         return 130
     finally:
         node.close()
+    if node.ardupilot and opts.ardupilot_controller is not None:
+        args.controller = "tuned-ardupilot"
     metrics = {"scenario": str(args.scenario), "controller": str(args.controller),
                "output": args.output, **res.metrics}
     write_json(out / "metrics.json", metrics)

@@ -72,9 +72,11 @@ def impairment_of(args):
 def fly(args) -> int:
     _, _, scen = load_setup(args)          # fail early, before any process
     impairment = impairment_of(args)
+    ap = getattr(args, "autopilot", "px4") == "ardupilot"
+    if ap and args.output != "rates":
+        raise ConfigError("--autopilot ardupilot needs --output rates: ArduPilot has no torque input")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    ap = getattr(args, "autopilot", "px4") == "ardupilot"
     port = (5762 if ap else 14540) if args.port is None else args.port
     port = port or (free_port(socket.SOCK_STREAM) if ap else free_udp_port())
     proxy = None

@@ -82,6 +82,7 @@ class OffboardOptions:
     source_component: int = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
     spin_s: float = 0.0                    # busy-wait for telemetry before sleeping (lockstep)
     state_dir: Path = Path.home() / ".local" / "state" / "gvac"   # ArduPilot: GUID_OPTIONS kept here
+    ardupilot_controller: object = None    # flown instead when ArduPilot is found (none chosen)
 
 
 @dataclass
@@ -101,7 +102,7 @@ class OffboardNode(StartSequence):
                              "cannot tell the samples apart")
         self.control_rate_hz = control_rate_hz
         self.delay_setting = delay_setting(controller.delay_compensation)
-        model = vehicle_model(vehicle)
+        self.model = model = vehicle_model(vehicle)
         self.predictor = DelayPredictor(model, options.output) if self.delay_setting != 0.0 else None
         self.limits = Limits(vehicle.thrust_max_n, vehicle.torque_max_nm)
         self.hover_thrust_n = vehicle.mass_kg * vehicle.gravity_mps2    # level hover

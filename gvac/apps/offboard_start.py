@@ -73,6 +73,11 @@ class StartSequence:
         if self.found.armed:
             raise OffboardError("ArduPilot vehicle found armed: take-over is built for PX4 only; land "
                                 "and disarm it first", code=EXIT_REFUSED)
+        if self.opt.ardupilot_controller is not None:
+            from ..law.registry import make_controller
+            self.ctrl = make_controller(self.opt.ardupilot_controller, self.model, self.opt.output)
+            self.say("[offboard] ArduPilot: flying tuned-ardupilot (its lead inverts ArduCopter's "
+                     "attitude controller; tuned-rates' inverts PX4's rate loop)")
         self.ardu = ardu.ArduPilotSetup(self, self.opt.state_dir)
         try:
             self.ardu.prepare()

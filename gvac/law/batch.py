@@ -219,7 +219,7 @@ class BatchGvac:
         cuts = np.array([[c.vehicle_cut for c in row] for row in chans])
         self.cut_compensate, self.cut_freeze = cuts == "compensate", cuts == "freeze"
         self.lead = f("rate_lead_s")
-        self.corner = f("rate_lead_corner_radps")
+        self.corner, self.corner2 = f("rate_lead_corner_radps"), f("rate_lead_corner2_radps")
         self.reset()
 
     def reset(self) -> None:
@@ -229,7 +229,7 @@ class BatchGvac:
         self.clock = StepClock(self.dt_max_s)
         self._held = None
         self._step = None
-        self._lead_lp = np.zeros((3, self.n))
+        self._lead_lp, self._lead_lp2 = np.zeros((3, self.n)), np.zeros((3, self.n))
 
     def _matrices(self, dt: float):
         key = round(dt, 9)
@@ -286,21 +286,22 @@ class BatchGvac:
         return BatchCommand(u_sat[0], u_sat[1:], body), st
 
     def _rate_setpoint(self, roll, pitch, alpha, x_c_dot, dt):
-        """``QuadrotorController._rate_setpoint``: clip(W⁻¹α + T·HP(ω̇_α)) per body axis."""
+        """``QuadrotorController._rate_setpoint``: clip(W⁻¹α + T·HP₂(HP(ω̇_α))) per body axis."""
         lim = self.alpha_limit[1:]
         a = np.minimum(np.maximum(alpha, -lim), lim)
         sphi, cphi, sth, cth = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
         body = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
                          -sphi * a[1] + cphi * cth * a[2]))
-        lead, corner, xd, (dphi, dth, dpsi) = self.lead[1:], self.corner[1:], x_c_dot, a
+        lead, c1, c2, xd, (dphi, dth, dpsi) = self.lead[1:], self.corner[1:], self.corner2[1:], x_c_dot, a
         dw = np.stack((xd[0] - sth * xd[2] - cth * dth * dpsi,
                        cphi * xd[1] + sphi * cth * xd[2] - sphi * dphi * dth
                        + (cphi * cth * dphi - sphi * sth * dth) * dpsi,
                        -sphi * xd[1] + cphi * cth * xd[2] - cphi * dphi * dth
                        + (-sphi * cth * dphi - cphi * sth * dth) * dpsi))
-        if dt > 0.0:
-            self._lead_lp += np.where(corner > 0.0, -np.expm1(-corner * dt), 0.0) * (dw - self._lead_lp)
-        out = body + lead * (dw - self._lead_lp)      # dw: frames.euler_motion_to_body's
+        if dt > 0.0:                                   # dw: frames.euler_motion_to_body's
+            self._lead_lp += np.where(c1 > 0.0, -np.expm1(-c1 * dt), 0.0) * (dw - self._lead_lp)
+            self._lead_lp2 += np.where(c2 > 0.0, -np.expm1(-c2 * dt), 0.0) * ((dw - self._lead_lp) - self._lead_lp2)
+        out = body + lead * ((dw - self._lead_lp) - self._lead_lp2)
         return np.minimum(np.maximum(out, -lim), lim)
 
     def _euler_rates(self, roll, pitch, w):

@@ -97,7 +97,8 @@ class QuadrotorController:
             c.reset()
         self.clock = StepClock(self.params.dt_max_s)
         self._held: tuple | None = None
-        self._lead_lp = [0.0, 0.0, 0.0]     # the lead's low-pass state per body axis [rad/s²]
+        self._lead_lp = [0.0, 0.0, 0.0]     # the lead's low-pass states per body axis [rad/s²]
+        self._lead_lp2 = [0.0, 0.0, 0.0]
 
     def start_from(self, state: VehicleState) -> None:
         """Reset, with each channel's command filter at the measured rate (x_c = x2, ẋ_c = 0),
@@ -193,18 +194,22 @@ class QuadrotorController:
         rates, ω_α = W⁻¹α, plus a lead per body axis that inverts the autopilot's rate loop
         (docs/law.md, "Rates output"): T·HP(ω̇_α), with ω̇_α = W⁻¹ẋ_c + (dW⁻¹/dt)α the body
         acceleration of the filtered command, T = ``rate_lead_s`` and HP(s) = s/(s + c) a
-        high-pass at c = ``rate_lead_corner_radps`` (0: the plain lead T·ω̇_α). The sum is
-        limited per body axis to the same channel's ``alpha_limit``."""
+        high-pass at c = ``rate_lead_corner_radps`` (0: the plain lead T·ω̇_α), followed by a
+        second one at ``rate_lead_corner2_radps`` (0: none; ArduCopter's angle loop). The sum
+        is limited per body axis to the same channel's ``alpha_limit``."""
         chs = self.channels[1:]
         alpha = tuple(min(max(c.alpha, -c.p.alpha_limit), c.p.alpha_limit) for c in chs)
         w, dw = frames.euler_motion_to_body((roll, pitch, 0.0), alpha, tuple(c.x_c_dot for c in chs))
         out = []
         for i, c in enumerate(chs):
-            corner = c.p.rate_lead_corner_radps
+            corner, corner2 = c.p.rate_lead_corner_radps, c.p.rate_lead_corner2_radps
             if corner > 0.0 and dt > 0.0:             # ẏ = c(u − y) stepped exactly, the new u held
                 self._lead_lp[i] += -math.expm1(-corner * dt) * (dw[i] - self._lead_lp[i])
+            h = dw[i] - self._lead_lp[i]
+            if corner2 > 0.0 and dt > 0.0:
+                self._lead_lp2[i] += -math.expm1(-corner2 * dt) * (h - self._lead_lp2[i])
             lim = c.p.alpha_limit
-            out.append(min(max(w[i] + c.p.rate_lead_s * (dw[i] - self._lead_lp[i]), -lim), lim))
+            out.append(min(max(w[i] + c.p.rate_lead_s * (h - self._lead_lp2[i]), -lim), lim))
         return (out[0], out[1], out[2])
 
 

@@ -83,6 +83,9 @@ class ChannelParams:
     rate_lead_corner_radps: float = param(0.0, "rad/s", 0.0, 1000.0,
                                           doc="corner c of the lead's high-pass s/(s + c): the "
                                               "autopilot's rate I/P (0: no high-pass)")
+    rate_lead_corner2_radps: float = param(0.0, "rad/s", 0.0, 1000.0,
+                                           doc="a second high-pass of the lead: ArduCopter's angle "
+                                               "P (0: none)")
 
     def __post_init__(self):
         if self.vehicle_cut not in VEHICLE_CUTS:
