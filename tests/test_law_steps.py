@@ -67,17 +67,19 @@ def test_rates_path_integrates_no_second_step_for_the_attitude(tuned, model):
     assert z.zeta2 != 0.0 and z.eps_hat > 0.0
 
 
-def test_rate_setpoint_lead_uses_the_filter_rate_of_alphas_own_instant(model):
-    """Setpoint = clip(W⁻¹α_k + T·HP(ω̇_α)): ω̇_α from ẋ_c of the same instant as α, which is
-    the filter fed with α_0 … α_{k−1} (replayed here in a filter of its own), and the
-    high-pass s/(s + c) replayed here by its exact discretisation."""
-    p = config.load("controller", "tuned-rates")
+@pytest.mark.parametrize("preset", ["tuned-rates", "tuned-ardupilot"])
+def test_rate_setpoint_lead_uses_the_filter_rate_of_alphas_own_instant(model, preset):
+    """Setpoint = clip(W⁻¹α_k + T·HP₂(HP(ω̇_α))): ω̇_α from ẋ_c of the same instant as α, which
+    is the filter fed with α_0 … α_{k−1} (replayed here in a filter of its own), and the
+    high-passes s/(s + c) (one for tuned-rates, two for tuned-ardupilot) replayed here by
+    their exact discretisation."""
+    p = config.load("controller", preset)
     ctrl = QuadrotorController(p, model, output="rates")
     replay = CommandFilter(p.roll.omega_n, p.roll.eta, p.roll.alpha_limit)
     chp = (p.roll, p.pitch, p.yaw)
     dt = 0.004
     alpha_prev = 0.0
-    low = [0.0, 0.0, 0.0]
+    low, low2 = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     for k in range(30):
         st = state(dt * k, omega=(0.3 * math.sin(k), -0.2, 0.1))
         cmd, s = ctrl.update(st, REF)
@@ -91,7 +93,8 @@ def test_rate_setpoint_lead_uses_the_filter_rate_of_alphas_own_instant(model):
         for i, ch in enumerate(chp):
             if k > 0:
                 low[i] = dw[i] + (low[i] - dw[i]) * math.exp(-ch.rate_lead_corner_radps * dt)
-            want = min(max(w[i] + ch.rate_lead_s * (dw[i] - low[i]), -ch.alpha_limit), ch.alpha_limit)
+                low2[i] = (dw[i] - low[i]) + (low2[i] - (dw[i] - low[i])) * math.exp(-ch.rate_lead_corner2_radps * dt)
+            want = min(max(w[i] + ch.rate_lead_s * ((dw[i] - low[i]) - low2[i]), -ch.alpha_limit), ch.alpha_limit)
             assert cmd.rates_frd_radps[i] == pytest.approx(want, abs=1e-12), (k, i)
 
 
@@ -252,3 +255,35 @@ def test_vehicle_cut_freeze_only_freezes_and_ignore_changes_nothing(tuned, model
         assert ya.theta_hat == th0 != yb.theta_hat
     else:
         assert (ya.theta_hat, ya.eps_hat) == (yb.theta_hat, yb.eps_hat)
+
+
+def test_two_corner_lead_inverts_arducopters_attitude_controller():
+    """ArduCopter on a rigid axis: the target θ_t = ∫ω_in, the rate target ω_in + Pa(θ_t − θ),
+    a PID a·ω̇ = P·e + I∫e (a = J/τ_max + D). The lead (a/P)·s/(s + I/P)·s/(s + Pa)·ω̇_d makes
+    ω = ω_d: on that loop integrated here, the error of ω_d = sin(1.26 t) falls by more than
+    20× against no lead and against tuned-rates' one-corner lead (tuned-ardupilot's values,
+    derived from ArduCopter's default gains on this vehicle; roll and yaw)."""
+    p = config.load("controller", "tuned-ardupilot")
+    for j, tmax, kp, ki, kd, pa, ch in ((0.03, 2.2627, 0.135, 0.135, 0.0036, 4.5, p.roll),
+                                        (0.04, 0.256, 0.18, 0.018, 0.0, 4.5, p.yaw)):
+        a = j / tmax + kd
+        assert ch.rate_lead_s == pytest.approx(a / kp, rel=1e-3)
+        assert (ch.rate_lead_corner_radps, ch.rate_lead_corner2_radps) == pytest.approx((ki / kp, pa), rel=1e-3)
+        errs = []
+        for c1, c2, lead in ((0.0, 0.0, 0.0), (ki / kp, 0.0, a / kp), (ki / kp, pa, a / kp)):
+            h, om, th, th_t, integ, low, low2, worst = 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            for k in range(int(40.0 / h)):
+                t = k * h
+                wd, dwd = math.sin(1.26 * t), 1.26 * math.cos(1.26 * t)
+                low += -math.expm1(-c1 * h) * (dwd - low)
+                low2 += -math.expm1(-c2 * h) * ((dwd - low) - low2)
+                w_in = wd + lead * ((dwd - low) - low2)
+                e = w_in + pa * (th_t - th) - om
+                integ += ki * e * h
+                om += h * (kp * e + integ) / a
+                th += om * h
+                th_t += w_in * h
+                if t > 30.0:
+                    worst = max(worst, abs(wd - om))
+            errs.append(worst)
+        assert errs[2] < errs[0] / 20 and errs[2] < errs[1] / 20, errs

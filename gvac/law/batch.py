@@ -301,8 +301,7 @@ class BatchGvac:
         if dt > 0.0:                                   # dw: frames.euler_motion_to_body's
             self._lead_lp += np.where(c1 > 0.0, -np.expm1(-c1 * dt), 0.0) * (dw - self._lead_lp)
             self._lead_lp2 += np.where(c2 > 0.0, -np.expm1(-c2 * dt), 0.0) * ((dw - self._lead_lp) - self._lead_lp2)
-        out = body + lead * ((dw - self._lead_lp) - self._lead_lp2)
-        return np.minimum(np.maximum(out, -lim), lim)
+        return np.minimum(np.maximum(body + lead * ((dw - self._lead_lp) - self._lead_lp2), -lim), lim)
 
     def _euler_rates(self, roll, pitch, w):
         """``frames.body_to_euler_rates`` with cos θ guarded at cos(max_tilt), as the law."""
