@@ -65,6 +65,7 @@ class Intake:
         self.limits = limits
         self.decode_attitude = attitude_target or (lambda msg: decode_attitude_target(msg, limits))
         self.torque_setpoint = torque_setpoint
+        self.gcs_kinds = GCS_KINDS                # the ground-station messages answered
 
     def parse(self, link, data: bytes) -> list:
         """The messages of one datagram that parsed and passed the signature check."""
@@ -108,7 +109,7 @@ class Intake:
         if kind in COMMANDS:
             self.count.commands += 1
             return "command", msg
-        if kind in GCS_KINDS:
+        if kind in self.gcs_kinds:
             return "gcs", msg
         if kind == "SET_MODE":
             return "set_mode", msg

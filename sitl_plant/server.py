@@ -114,7 +114,10 @@ class SitlServer(CommandHandling):
             self.params = Params.px4(self.commander, self.onboard, options.system_id)
             self.intake = Intake(self.count, options.system_id, options.component_id, limits)
         self.telemetry = Telemetry(plant, self.commander, self.onboard, options.home, limits)
-        self.gcs = GroundProtocols(self.params, self.count, self.log)
+        self.gcs = GroundProtocols(self.params, self.count, self.log, self.ardupilot,
+                                   home=lambda: self.telemetry.global_position((0.0, 0.0, 0.0)),
+                                   steps=lambda: plant.steps, phys_hz=self.phys_hz)
+        self.intake.gcs_kinds = self.gcs.kinds
         self.samples = SampleBook()
         self.pacer = Pacer(self, options.lockstep, options.lockstep_wait_s, options.lockstep_spin_s,
                            self.phys_hz)

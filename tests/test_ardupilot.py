@@ -51,6 +51,94 @@ def test_attitude_ignored_flies_body_rates_and_bad_targets_are_dropped():
         decode_target(target(thrust=float("nan")), s)
 
 
+def ardu_vehicle(**settings):
+    """The ArduPilot personality's commander and loops on the plant, in process, armed in
+    GUIDED at 2 m hovering (the plant's state set there)."""
+    from gvac.apps import config
+    from gvac.apps.sim import make_plant
+    from sitl_plant.ardu_loops import ArduOnboard
+    from sitl_plant.ardupilot import ArduCommander
+    from sitl_plant.commander import CommanderSettings
+    from flight_common.px4_loops import Px4Gains
+    v = config.load("vehicle", "default")
+    plant = make_plant(v, config.load("scenario", "hover"), 1000.0)
+    c = ArduCommander(CommanderSettings(), ArduSettings(**settings), now=lambda: plant.t,
+                      where=plant.true_state, text=lambda *a: None, announce=lambda: None)
+    ob = ArduOnboard(plant, Px4Gains(), c)
+    plant.x[2] = -2.0                                          # 2 m up, at rest
+    plant.landed = False
+    c.change_mode(4)
+    c.arm(1.0, 21196.0, False)                                 # forced: in the air
+    return v, plant, c, ob
+
+
+def fly_for(plant, c, ob, seconds, target=None, every=None):
+    """Physics steps for ``seconds`` with ``target`` the server's latest setpoint (ArduTarget or
+    None), received anew every ``every`` steps (None: not received again, held as a server
+    holds the last one)."""
+    for k in range(int(round(seconds * 1000))):
+        if target is not None and every is not None and k % every == 0:
+            c.setpoint_received()
+        ob.control(target)
+        plant.step()
+        c.update(plant.landed)
+
+
+def test_angle_boost_holds_altitude_through_a_tilt_with_thrust_as_thrust():
+    """GUID_OPTIONS bit 3, an attitude target at 20° roll, throttle = the level hover fraction
+    m·g/T_max, for 1 s. Without ATC_ANGLE_BOOST the vertical force falls short by
+    m·g·(1 − cos 20°): a sink of ½·g(1 − cos 20°)·t² = 0.295 m in 1 s (± 0.1 m for the 0.2 s
+    the tilt takes and the drag). With it the throttle is divided by cos 20° and that deficit
+    is gone: what is left is the body-frame drag of the sideways speed the tilt builds (2.6 m/s,
+    0.9 m/s of it along the tilted body z), under a quarter of the sink without."""
+    from sitl_plant.ardupilot import ArduTarget
+    q20 = (math.cos(math.radians(10)), math.sin(math.radians(10)), 0.0, 0.0)
+    drops = {}
+    for boost in (1, 0):
+        v, plant, c, ob = ardu_vehicle(guid_options=8, angle_boost=boost)
+        hover = v.mass_kg * v.gravity_mps2 / v.thrust_max_n
+        fly_for(plant, c, ob, 1.0, ArduTarget(0.0, q20, (0.0, 0.0, 0.0), hover, True), every=4)
+        drops[boost] = -plant.x[2] - 2.0
+    sink = 0.5 * 9.8 * (1 - math.cos(math.radians(20)))
+    assert -sink - 0.1 <= drops[0] <= -sink + 0.1, drops
+    assert abs(drops[1]) <= 0.25 * abs(drops[0]), drops
+
+
+def test_guid_timeout_levels_the_vehicle_and_holds_its_height():
+    """No attitude target for GUID_TIMEOUT (3 s) in GUIDED: the target becomes level, rates zero
+    and climb rate zero (ModeGuided); the mode stays GUIDED. A 15° target, then silence: 1 s
+    after the timeout the vehicle is level within 0.02 rad and its vertical speed below 5 cm/s."""
+    from flight_common import frames
+    from sitl_plant.ardupilot import ArduTarget
+    v, plant, c, ob = ardu_vehicle()
+    q15 = (math.cos(math.radians(7.5)), 0.0, math.sin(math.radians(7.5)), 0.0)
+    last = ArduTarget(0.0, q15, (0.0, 0.0, 0.0), 0.0, False)
+    fly_for(plant, c, ob, 0.5, last, every=4)
+    tilt = frames.quat_to_euler(plant.true_state().q_ned_frd)[1]
+    assert tilt == pytest.approx(math.radians(15), abs=0.02)      # the target is flown
+    fly_for(plant, c, ob, 2.4, last)                                 # silent, before the timeout
+    s = plant.true_state()
+    assert abs(frames.quat_to_euler(s.q_ned_frd)[1] - math.radians(15)) < 0.03
+    fly_for(plant, c, ob, 1.6, last)                                 # 3 s + 1 s after the last
+    s = plant.true_state()
+    roll, pitch, _ = frames.quat_to_euler(s.q_ned_frd)
+    assert abs(roll) < 0.02 and abs(pitch) < 0.02 and abs(s.v_ned_mps[2]) < 0.05
+    assert c.mode_name() == "GUIDED" and c.armed and not c.failsafe
+
+
+def test_gcs_failsafe_lands_when_the_heartbeats_stop():
+    """FS_GCS_ENABLE 5 (LAND): heartbeats from the peer, then none; FS_GCS_TIMEOUT (5 s) later
+    the vehicle is in LAND with the failsafe flagged, not before. With FS_GCS_ENABLE 0
+    (ArduCopter's default) nothing happens."""
+    for enable, want in ((5, "LAND"), (0, "GUIDED")):
+        v, plant, c, ob = ardu_vehicle(fs_gcs_enable=enable)
+        c.heartbeat_from_peer()
+        fly_for(plant, c, ob, 4.9)                  # GUIDED holds position (no target yet)
+        assert c.mode_name() == "GUIDED"
+        fly_for(plant, c, ob, 0.2)
+        assert c.mode_name() == want and c.failsafe == (enable == 5)
+
+
 class ArduSitl:
     """``gvac sitl --autopilot ardupilot`` on free TCP ports, UDP ground-station link off."""
 
@@ -84,6 +172,7 @@ def client(port):
     return c, hb
 
 
+@pytest.mark.slow
 def test_a_ground_station_on_serial0_gets_arducopter(tmp_path):
     """HEARTBEAT ARDUPILOTMEGA in STABILIZE; the whole parameter list in under 2 s (count,
     every index once), ArduPilot's names, integers C-cast; AUTOPILOT_VERSION 4.5.7 with
@@ -117,11 +206,31 @@ def test_a_ground_station_on_serial0_gets_arducopter(tmp_path):
         pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3,
                           condition="PARAM_VALUE.param_id == 'GUID_TIMEOUT'")
         assert pv.param_value == pytest.approx(2.0)
+        # the mission: home is item 0 (ArduPilot), at the SITL's home
+        c.mav.mission_request_list_send(1, 1, m.MAV_MISSION_TYPE_MISSION)
+        assert c.recv_match(type="MISSION_COUNT", blocking=True, timeout=3).count == 1
+        c.mav.mission_request_int_send(1, 1, 0, m.MAV_MISSION_TYPE_MISSION)
+        item = c.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=3)
+        assert (item.seq, item.x, item.y) == (0, 473977420, 85455940) and item.z == pytest.approx(488.0)
+        # REQUEST_DATA_STREAM: EXTRA1 (ATTITUDE) at 10 Hz, POSITION stopped, on this link; judged
+        # by the vehicle's stamps (what was queued before the request may still arrive)
+        t_req = c.recv_match(type="ATTITUDE", blocking=True, timeout=2).time_boot_ms
+        c.mav.request_data_stream_send(1, 1, m.MAV_DATA_STREAM_EXTRA1, 10, 1)
+        c.mav.request_data_stream_send(1, 1, m.MAV_DATA_STREAM_POSITION, 0, 0)
+        att, pos = [], []
+        end = time.monotonic() + 2.5
+        while time.monotonic() < end:
+            msg = c.recv_match(type=["ATTITUDE", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.2)
+            if msg is not None and msg.time_boot_ms > t_req + 100:
+                (att if msg.get_type() == "ATTITUDE" else pos).append(msg.time_boot_ms)
+        steps = {b - a for a, b in zip(att[-12:], att[-11:])}
+        assert len(att) >= 15 and steps == {100} and pos == [], (att, pos)    # 10 Hz of sim time
         texts = []
         end = time.monotonic() + 30.0
         next_hb = 0.0
         while time.monotonic() < end:                 # a GCS's ordinary traffic: 1 Hz heartbeats, pings
             if time.monotonic() >= next_hb:
+                c.mav.request_data_stream_send(1, 1, m.MAV_DATA_STREAM_ALL, 4, 1)    # as MAVProxy
                 c.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
                 c.mav.system_time_send(int(time.time() * 1e6), 0)
                 c.mav.ping_send(int(time.time() * 1e6), 1, 0, 0)
