@@ -52,6 +52,7 @@ class CommanderSettings:
     disarm_after_land_s: float = 2.0     # COM_DISARM_LAND
     stream_live_s: float = 0.5           # a setpoint this recent makes the stream "live"
     home_alt_amsl_m: float = 488.0       # NAV_TAKEOFF's altitude is AMSL
+    takeoff_alt_m: float = DEFAULT_TAKEOFF_ALT_M   # MIS_TAKEOFF_ALT [m above home]
 
 
 def _quiet_text(severity: int, text: str) -> None:
@@ -181,14 +182,14 @@ class Commander:
         return mavlink.MAV_RESULT_ACCEPTED
 
     def takeoff(self, alt_amsl_m: float) -> int:
-        """MAV_CMD_NAV_TAKEOFF: climb to ``alt_amsl_m`` (param 7, AMSL), 2.5 m above home if
-        it is not a number above home."""
+        """MAV_CMD_NAV_TAKEOFF: climb to ``alt_amsl_m`` (param 7, AMSL), MIS_TAKEOFF_ALT (2.5 m)
+        above home if it is not a number above home."""
         if not self.armed:
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
             return mavlink.MAV_RESULT_DENIED
         alt0 = self.s.home_alt_amsl_m
         self.takeoff_alt_m = (alt_amsl_m - alt0) if math.isfinite(alt_amsl_m) and alt_amsl_m > alt0 \
-            else DEFAULT_TAKEOFF_ALT_M
+            else self.s.takeoff_alt_m
         self._hold_here(z_ned_m=-self.takeoff_alt_m)
         self.mode = TAKEOFF            # the position integrator carries on (no set_mode)
         self.announce()

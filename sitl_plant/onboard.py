@@ -88,7 +88,9 @@ class OnboardLoops:
         elif c.mode == TAKEOFF:
             vz = -min(self.gains.takeoff_speed_mps, max(0.3, s.p_ned_m[2] - c.hold_sp[2]))
             if s.p_ned_m[2] - c.hold_sp[2] < TAKEOFF_DONE_M:
+                target = c.hold_sp
                 c.set_mode(*LOITER)
+                c.hold_sp = target     # as PX4: loiter at the take-off setpoint, not short of it
                 self._sync()
                 vz = None
         thrust, q_sp = self.pos_ctrl.update(s.p_ned_m, s.v_ned_mps, c.hold_sp, c.hold_yaw, dt, vz)

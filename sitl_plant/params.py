@@ -87,6 +87,7 @@ class Params:
                                 ("MPC_TKO_SPEED", "takeoff_speed_mps", 5.0)):
             defs.append(ParamDef(name, REAL32, 0.0, hi, *_gain(onboard, field)))
         defs.append(ParamDef("MPC_TILTMAX_AIR", REAL32, 20.0, 89.0, *_gain(onboard, "tilt_max_rad", None, deg)))
+        defs.append(ParamDef("MIS_TAKEOFF_ALT", REAL32, 0.0, 80.0, *_setting(commander, "takeoff_alt_m")))
         self.defs = defs
         self.index = {d.name: i for i, d in enumerate(defs)}
 

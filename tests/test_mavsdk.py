@@ -6,34 +6,19 @@ telemetry and flies offboard. Each test starts its own SITL on free ports, so te
 by side; every await has a timeout, so a hang fails fast."""
 import asyncio
 import math
-import os
-import socket
 import time
 
 import pytest
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.offboard import Attitude, AttitudeRate, OffboardAsync
-from mavsdk.asyncio.plugins.param import ParamAsync
-from mavsdk.asyncio.plugins.telemetry import (FixType, FlightMode, LandedState, StatusTextType,
-                                                  TelemetryAsync)
+from mavsdk.asyncio.plugins.action import ActionError
+from mavsdk.asyncio.plugins.offboard import Attitude, AttitudeRate
+from mavsdk.asyncio.plugins.telemetry import FixType, FlightMode, LandedState
 
-from sitl_helpers import Sitl, Tap, listen, mavutil, wait_msg
+from mavsdk_client import STEP, assert_ordinary, session, wait
+from sitl_helpers import Sitl, listen, wait_msg
 from sitl_plant.params import INT32, REAL32
 
 HOME = (47.397742, 8.545594, 488.0)          # PX4 SITL's default home, the SITL's too
-MAV_RESULT_ACCEPTED = mavutil.mavlink.MAV_RESULT_ACCEPTED
-STEP = 5.0                                   # seconds: the timeout of any one await
-
-
-def wait(aw, timeout: float = STEP):
-    return asyncio.wait_for(aw, timeout)
-
-
-def native_threads() -> int:
-    """Threads of this process, native ones included (MAVSDK's io and callback threads)."""
-    return len(os.listdir("/proc/self/task"))
 
 
 def sitl_param_table(vehicle):
@@ -49,120 +34,12 @@ def sitl_param_table(vehicle):
     return Params(commander, OnboardLoops(plant, Px4Gains(), commander), 1)
 
 
-class Client:
-    """MAVSDK as a ground station listening on ``port``; the plugins this module uses. Leaving the
-    ``async with`` destroys the plugins, then the Mavsdk instance (its threads and its socket)."""
-
-    def __init__(self, port: int):
-        self.port = port
-
-    async def __aenter__(self):
-        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        self.mavsdk = Mavsdk(cfg)
-        self.plugins = []
-        try:
-            await wait(self.mavsdk.add_any_connection(f"udpin://127.0.0.1:{self.port}"))
-            self.system = await wait(self.mavsdk.first_autopilot(timeout_s=STEP), STEP + 1)
-            assert self.system is not None, "MAVSDK found no autopilot"
-            for name, cls in (("param", ParamAsync), ("telemetry", TelemetryAsync),
-                              ("action", ActionAsync), ("offboard", OffboardAsync)):
-                setattr(self, name, cls(self.system))
-                self.plugins.append(getattr(self, name))
-            self.texts = []                  # every STATUSTEXT of the session, as MAVSDK got it
-            self._texts = asyncio.create_task(self._collect_texts())
-        except BaseException:
-            await self.__aexit__()
-            raise
-        return self
-
-    async def _collect_texts(self):
-        async for text in self.telemetry.subscribe_status_text():
-            self.texts.append((text.type, text.text))
-
-    async def __aexit__(self, *exc):
-        task = getattr(self, "_texts", None)
-        if task is not None:
-            task.cancel()
-            await asyncio.gather(task, return_exceptions=True)
-        for p in self.plugins:
-            p.destroy()
-        self.mavsdk.destroy()
-
-    async def until(self, stream, cond, timeout: float = STEP):
-        """The first value of a telemetry subscription that satisfies ``cond``."""
-        async def first():
-            async for v in stream:
-                if cond(v):
-                    return v
-        try:
-            return await wait(first(), timeout)
-        finally:
-            await stream.aclose()
-
-    async def text(self, wanted: str, timeout: float = STEP) -> None:
-        """Until the STATUSTEXT ``wanted`` has arrived (at any time in the session)."""
-        async def seen():
-            while all(t[1] != wanted for t in self.texts):
-                await asyncio.sleep(0.005)
-        await wait(seen(), timeout)
-
-    async def sim_time(self) -> float:
-        """The SITL's time of its latest sample [s] (ATTITUDE's time_boot_ms, as MAVSDK gives it)."""
-        a = await self.until(self.telemetry.subscribe_attitude_euler(), lambda a: a.timestamp_us > 0)
-        return a.timestamp_us / 1e6
-
-
-def session(sitl, body, timeout: float):
-    """Run ``body(client)`` against ``sitl`` in a fresh event loop, MAVSDK behind a Tap (which
-    records its commands and the SITL's ACKs); afterwards MAVSDK's threads are gone and its port
-    is free again (nothing of it outlives the test)."""
-    threads0 = native_threads()
-    tap = Tap(sitl)
-
-    async def main():
-        async with Client(tap.client_port) as client:
-            result = await body(client)
-            await asyncio.sleep(0.1)                 # the last STATUSTEXTs and ACKs
-            warnings = [t for t in client.texts if t[0] >= StatusTextType.WARNING]
-            assert warnings == [], warnings          # nothing MAVSDK did drew a warning
-            result["texts"] = [t[1] for t in client.texts]
-            return result
-    try:
-        result = asyncio.run(asyncio.wait_for(main(), timeout))
-    finally:
-        tap.stop()
-    deadline = time.monotonic() + 2.0
-    while native_threads() > threads0 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert native_threads() <= threads0, "MAVSDK left threads running"
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", tap.client_port))   # MAVSDK's socket is closed
-    # every command MAVSDK sent was answered, and accepted
-    sent = sorted(c for c, _ in tap.commands)
-    print("MAVSDK sent", tap.sent_types, "commands", tap.commands)
-    assert sent == sorted(c for c, _ in tap.acks), (tap.commands, tap.acks)
-    assert all(r == MAV_RESULT_ACCEPTED for _, r in tap.acks), tap.acks
-    result["commands"] = tap.commands
-    return result
-
-
-def assert_ordinary(stats):
-    """MAVSDK's traffic is ordinary: nothing rejected, nothing counted as hostile."""
-    c = stats["counters"]
-    assert stats["rejected"] == 0, stats
-    for kind in ("malformed", "bad_signature", "unknown_message", "wrong_target", "invalid_field",
-                 "peer_refused"):
-        assert c[kind] == 0, (kind, c)
-    assert c["rx_messages"] > 0
-    print("SITL counters over the MAVSDK session:", {k: v for k, v in c.items() if v})
-
-
 @pytest.mark.slow
 def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
     table = sitl_param_table(vehicle)
     want_int = {d.name for d in table.defs if d.ptype == INT32}
     want_float = {d.name for d in table.defs if d.ptype == REAL32}
-    assert len(want_int) + len(want_float) == len(table) == 31
+    assert len(want_int) + len(want_float) == len(table) == 32
 
     async def body(c):
         t0 = time.monotonic()
@@ -201,6 +78,7 @@ def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
     assert got["float"]["MC_ROLLRATE_P"] == pytest.approx(0.15, abs=1e-6)
     assert got["rollrate_p"] == pytest.approx(0.15, abs=1e-6)
     assert got["disarm_land"] == pytest.approx(2.0)
+    assert got["float"]["MIS_TAKEOFF_ALT"] == pytest.approx(2.5)
     assert got["float"]["MC_ROLLRATE_MAX"] == pytest.approx(220.0, abs=1e-4)   # deg/s, PX4's unit
     for d in table.defs:
         if d.ptype == REAL32:
@@ -372,3 +250,58 @@ def test_mavsdk_flies_offboard_climbs_lands_and_disarms(tmp_path, vehicle):
     assert got["texts"] == ["Armed", "Landing detected", "Disarmed by landing"]
     assert stats["counters"]["setpoints_applied"] > 0
     assert_ordinary(stats)
+
+
+@pytest.mark.slow
+def test_mavsdk_takes_off_to_its_takeoff_altitude_and_lands(tmp_path):
+    """Action's take-off: set_takeoff_altitude (MIS_TAKEOFF_ALT, PX4's parameter) then takeoff
+    climbs to that height above home and holds; land and disarm."""
+    async def body(c):
+        t, a, out = c.telemetry, c.action, {}
+        out["default"] = await wait(a.get_takeoff_altitude())
+        await wait(a.set_takeoff_altitude(TAKEOFF_M))
+        out["set"] = await wait(a.get_takeoff_altitude())
+        await c.until(t.subscribe_health(), lambda h: h.is_armable)
+        await wait(a.arm())
+        await wait(a.takeoff())
+        await c.until(t.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 10)
+        await asyncio.sleep(1.0)
+        out["held"] = [(await wait(t.position())).relative_altitude_m]
+        for _ in range(5):
+            await asyncio.sleep(0.1)
+            out["held"].append((await wait(t.position())).relative_altitude_m)
+        await wait(a.land())
+        await c.until(t.subscribe_armed(), lambda x: not x, 15)
+        out["alt_end"] = (await wait(t.position())).relative_altitude_m
+        return out
+
+    with Sitl(tmp_path) as sitl:
+        got = session(sitl, body, 40)
+        stats = sitl.stop()
+    assert got["default"] == pytest.approx(2.5) and got["set"] == pytest.approx(TAKEOFF_M)
+    print(f"take-off to {TAKEOFF_M} m: held at {min(got['held']):.3f}-{max(got['held']):.3f} m")
+    assert all(abs(h - TAKEOFF_M) < 0.05 for h in got["held"])   # PX4 loiters at the target
+    assert abs(got["alt_end"]) < 2e-3
+    assert stats["counters"]["params_set"] == 1
+    assert_ordinary(stats)
+
+
+TAKEOFF_M = 1.5
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(raises=ActionError, strict=True,
+                   reason="the SITL has no AUTO.RTL: MAV_CMD_NAV_RETURN_TO_LAUNCH is ACKed "
+                          "UNSUPPORTED (PX4 flies home at RTL_RETURN_ALT and lands)")
+def test_mavsdk_return_to_launch(tmp_path):
+    async def body(c):
+        await c.until(c.telemetry.subscribe_health(), lambda h: h.is_armable)
+        await wait(c.action.arm())
+        try:
+            await wait(c.action.return_to_launch())
+        finally:
+            await wait(c.action.disarm())
+        return {}
+
+    with Sitl(tmp_path) as sitl:
+        session(sitl, body, 30)
