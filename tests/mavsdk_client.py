@@ -120,7 +120,8 @@ def session(sitl, body, timeout: float):
     print("MAVSDK sent", tap.sent_types, "commands", tap.commands)
     assert sent == sorted(c for c, _ in tap.acks), (tap.commands, tap.acks)
     assert all(r == MAV_RESULT_ACCEPTED for _, r in tap.acks), tap.acks
-    result["commands"] = tap.commands
+    result["commands"], result["ack_targets"] = tap.commands, tap.ack_targets
+    result["sources"] = tap.sources
     return result
 
 

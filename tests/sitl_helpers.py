@@ -149,7 +149,9 @@ class Tap(threading.Thread):
         self.from_sitl.bind(("127.0.0.1", sitl.port))
         self.commands: list[tuple[int, tuple]] = []       # (command, params) the client sent
         self.acks: list[tuple[int, int]] = []             # (command, result) the SITL sent
+        self.ack_targets: list[tuple[int, int]] = []      # and whom each ACK addressed
         self.sent_types: dict[str, int] = {}              # message types the client sent
+        self.sources: set[tuple[int, int]] = set()        # and its (system, component) ids
         self.running = True
         self.start()
 
@@ -167,10 +169,12 @@ class Tap(threading.Thread):
                     for m in down.parse_buffer(data) or []:
                         if m.get_type() == "COMMAND_ACK":
                             self.acks.append((m.command, m.result))
+                            self.ack_targets.append((m.target_system, m.target_component))
                 elif sitl_addr is not None:
                     self.from_sitl.sendto(data, sitl_addr)
                     for m in up.parse_buffer(data) or []:
                         kind = m.get_type()
+                        self.sources.add((m.get_srcSystem(), m.get_srcComponent()))
                         self.sent_types[kind] = self.sent_types.get(kind, 0) + 1
                         if kind in ("COMMAND_LONG", "COMMAND_INT"):
                             self.commands.append((m.command, (m.param1, m.param2)))

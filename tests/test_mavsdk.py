@@ -305,3 +305,21 @@ def test_mavsdk_return_to_launch(tmp_path):
 
     with Sitl(tmp_path) as sitl:
         session(sitl, body, 30)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the SITL's COMMAND_ACKs address no one (target 0/0, "
+                   "SitlServer.ack in sitl_plant/server.py); PX4 addresses the command's sender "
+                   "(MavlinkReceiver::acknowledge(msg->sysid, msg->compid, ...)); MAVSDK takes both")
+def test_command_acks_are_addressed_to_the_sender(tmp_path):
+    async def body(c):
+        await c.until(c.telemetry.subscribe_health(), lambda h: h.is_armable)
+        await wait(c.action.arm())
+        await wait(c.action.disarm())
+        return {}
+
+    with Sitl(tmp_path) as sitl:
+        got = session(sitl, body, 30)
+        sitl.stop()
+    assert got["sources"] == {(245, 190)}                   # MAVSDK as a ground station
+    assert got["ack_targets"] and set(got["ack_targets"]) == got["sources"]
