@@ -18,6 +18,7 @@ from sitl_helpers import Tap, mavutil
 MAV_RESULT_ACCEPTED = mavutil.mavlink.MAV_RESULT_ACCEPTED
 STEP = 5.0                                   # seconds: the timeout of any one await
 
+
 def wait(aw, timeout: float = STEP):
     return asyncio.wait_for(aw, timeout)
 
@@ -115,10 +116,9 @@ def session(sitl, body, timeout: float):
     assert native_threads() <= threads0, "MAVSDK left threads running"
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", tap.client_port))   # MAVSDK's socket is closed
-    # every command MAVSDK sent was answered, and accepted
-    sent = sorted(c for c, _ in tap.commands)
+    # every command MAVSDK sent was answered, and accepted (as sets: a resend is no fault)
     print("MAVSDK sent", tap.sent_types, "commands", tap.commands)
-    assert sent == sorted(c for c, _ in tap.acks), (tap.commands, tap.acks)
+    assert {c for c, _ in tap.commands} == {c for c, _ in tap.acks}, (tap.commands, tap.acks)
     assert all(r == MAV_RESULT_ACCEPTED for _, r in tap.acks), tap.acks
     result["commands"], result["ack_targets"] = tap.commands, tap.ack_targets
     result["sources"] = tap.sources

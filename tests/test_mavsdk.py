@@ -1,9 +1,11 @@
 """Issue 10, item 5: a real, independent MAVLink client from PyPI against the SITL's PX4
 personality. MAVSDK's Python package (``mavsdk`` 4.x, the native binding: the C++ library is
 loaded in process through ctypes, there is no mavsdk_server subprocess any more) listens where
-the SITL's offboard link sends, as it listens for PX4 SITL on 14540, and reads parameters and
-telemetry and flies offboard. Each test starts its own SITL on free ports, so tests can run side
-by side; every await has a timeout, so a hang fails fast."""
+the SITL's offboard link sends, as it listens for PX4 SITL on 14540; it reads parameters and
+telemetry, flies offboard (attitude and body-rate setpoints), takes off with Action and lands.
+Each test starts its own SITL on free ports, so tests can run side by side; every await has a
+timeout, so a hang fails fast (tests/mavsdk_client.py). What the SITL does unlike PX4 and does
+not fix here is a strict xfail at the end."""
 import asyncio
 import math
 import time
@@ -14,7 +16,7 @@ from mavsdk.asyncio.plugins.action import ActionError
 from mavsdk.asyncio.plugins.offboard import Attitude, AttitudeRate
 from mavsdk.asyncio.plugins.telemetry import FixType, FlightMode, LandedState
 
-from mavsdk_client import STEP, assert_ordinary, session, wait
+from mavsdk_client import assert_ordinary, session, wait
 from sitl_helpers import Sitl, listen, wait_msg
 from sitl_plant.params import INT32, REAL32
 
