@@ -11,8 +11,11 @@ from .streams import REQUESTABLE, set_interval
 
 
 class CommandHandling:
-    def ack(self, link, command: int, result: int) -> None:
-        link.send(link.mav.command_ack_encode(command, result, 0, 0, 0, 0))
+    def ack(self, link, command: int, result: int, to=None) -> None:
+        """COMMAND_ACK addressed to the command's sender ``to`` (the message), as PX4
+        (MavlinkReceiver::acknowledge) and ArduPilot address it."""
+        ts, tc = (to.get_srcSystem(), to.get_srcComponent()) if to is not None else (0, 0)
+        link.send(link.mav.command_ack_encode(command, result, 0, 0, ts, tc))
 
     def on_command(self, link, msg) -> bool:
         """A COMMAND_LONG or COMMAND_INT: ACK with its result (replies after the ACK, as PX4);
@@ -34,7 +37,7 @@ class CommandHandling:
                 link, [float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)]),
         }.get(cmd)
         if handler is None:
-            self.ack(link, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
+            self.ack(link, cmd, mavlink.MAV_RESULT_UNSUPPORTED, msg)
             return True
         self._after_ack = []
         try:
@@ -43,7 +46,7 @@ class CommandHandling:
             self.count.invalid_field += 1
             self.log(f"[sitl] command {cmd} dropped: {e}")
             result, valid = mavlink.MAV_RESULT_DENIED, False
-        self.ack(link, cmd, result)
+        self.ack(link, cmd, result, msg)
         for reply in self._after_ack:
             link.send(reply)
         return valid
@@ -82,6 +85,6 @@ class CommandHandling:
         else:
             result = c.request_mode(float(msg.base_mode), float((msg.custom_mode >> 16) & 0xFF),
                                     float((msg.custom_mode >> 24) & 0xFF))
-        self.ack(link, mavlink.MAVLINK_MSG_ID_SET_MODE, result)
+        self.ack(link, mavlink.MAVLINK_MSG_ID_SET_MODE, result, msg)
         return True
 

@@ -310,10 +310,9 @@ def test_mavsdk_return_to_launch(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the SITL's COMMAND_ACKs address no one (target 0/0, "
-                   "SitlServer.ack in sitl_plant/server.py); PX4 addresses the command's sender "
-                   "(MavlinkReceiver::acknowledge(msg->sysid, msg->compid, ...)); MAVSDK takes both")
 def test_command_acks_are_addressed_to_the_sender(tmp_path):
+    """PX4 addresses each COMMAND_ACK to the command's sender (MavlinkReceiver::acknowledge
+    (msg->sysid, msg->compid, …)); so does the SITL (it sent target 0/0 before)."""
     async def body(c):
         await c.until(c.telemetry.subscribe_health(), lambda h: h.is_armable)
         await wait(c.action.arm())
