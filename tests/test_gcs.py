@@ -117,3 +117,30 @@ def test_a_param_set_takes_effect_in_flight(tmp_path, vehicle):
     assert udp.shape == ref.shape
     assert np.max(np.abs(udp[:, roll] - ref[:, roll])) <= 1e-4
     assert np.max(np.abs(udp[:, roll] - default[:, roll])) > 1e-3     # the gain did change the flight
+
+
+@pytest.mark.slow
+def test_thirty_seconds_of_ordinary_ground_station_traffic_raise_no_warning(tmp_path):
+    """What MAVProxy and QGroundControl send while connected (1 Hz HEARTBEAT, SYSTEM_TIME,
+    PING, REQUEST_DATA_STREAM, TIMESYNC, the parameter list and the mission list once), for
+    30 s: not one STATUSTEXT from the SITL, nothing counted as rejected."""
+    with Sitl(tmp_path) as sitl:
+        c = gcs(sitl)
+        c.mav.param_request_list_send(1, 1)
+        c.mav.mission_request_list_send(1, 1)
+        texts, next_hb = [], 0.0
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end:
+            if time.monotonic() >= next_hb:
+                c.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                c.mav.system_time_send(int(time.time() * 1e6), 0)
+                c.mav.ping_send(int(time.time() * 1e6), 1, 0, 0)
+                c.mav.request_data_stream_send(1, 1, m.MAV_DATA_STREAM_ALL, 4, 1)
+                c.mav.timesync_send(0, time.monotonic_ns())
+                next_hb = time.monotonic() + 1.0
+            msg = c.recv_match(type="STATUSTEXT", blocking=True, timeout=0.2)
+            if msg is not None:
+                texts.append(msg.text)
+        stats = sitl.stop()
+    assert texts == [] and stats["rejected"] == 0
+    assert stats["counters"]["unsupported"] >= 25     # REQUEST_DATA_STREAM, 1 Hz: PX4 ignores it
