@@ -18,7 +18,9 @@ targets, reduced to what this vehicle needs (docs/ardupilot.md says what is left
   controller while landed), so rates asked before lift-off do not wind up an attitude error.
 - GUID_TIMEOUT: no target for that long, and the vehicle levels (identity attitude target,
   as ModeGuided's attitude_quat.initialise()), rates zero, climb rate zero, in GUIDED.
-The other modes (hold, take-off, land, RTL) fly the PX4 personality's position cascade.
+Armed in GUIDED on the ground before a take-off or a target, the rotors idle (ArduCopter's
+ground idle). The other modes (hold, take-off, land, RTL) fly the PX4 personality's position
+cascade.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from flight_common import frames
 from flight_common.px4_loops import Px4Gains, RateController
 
 from .ardupilot import ArduTarget
+from .commander import OFFBOARD
 from .onboard import OnboardLoops
 
 LEVEL = ArduTarget(0.0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False)
@@ -134,6 +137,10 @@ class ArduOnboard(OnboardLoops):
             self._mixed = None
             return
         self.att.follow(p.true_state().q_ned_frd)
+        if c.armed and c.mode == OFFBOARD and p.landed and not c.airborne_since_arm:
+            p.command_rotors([p.vehicle.motor_thrust_min_n] * 4)    # GUIDED on the ground: idle
+            self.applied_thrust, self.applied_rates = 0.0, (0.0, 0.0, 0.0)
+            return
         if self.gains.land_speed_mps != c.ardu.land_speed_mps:
             self.set_gains(replace(self.gains, land_speed_mps=c.ardu.land_speed_mps))
         super().control(None if isinstance(setpoint, ArduTarget) else setpoint)

@@ -358,3 +358,62 @@ def test_fly_the_article_scenario_on_ardupilot_in_lockstep(tmp_path):
     t = met["transport"]
     assert t["cycles"] == 7501 and t["late_or_missing_setpoints"] == 0 and t["rejected_messages"] == 0
     assert "GUID_OPTIONS restored to 0" in r.stdout
+
+
+@pytest.mark.slow
+def test_a_param_set_on_ardupilot_takes_effect_in_flight(tmp_path, vehicle):
+    """ATC_RAT_RLL_P changed by PARAM_SET (ground station, SERIAL0) before a lockstep flight
+    from the ground (SERIAL1, `--from-ground`): the flight equals the in-process run through
+    the same ArduCopter attitude controller with that gain (`simulate(autopilot="ardupilot")`),
+    and differs from the run with ArduCopter's default."""
+    import dataclasses
+
+    import numpy as np
+
+    from gvac.apps import config
+    from gvac.apps.metrics import LOG_COLUMNS, read_log_csv
+    from gvac.apps.sim import simulate
+
+    scen = tmp_path / "short.yaml"
+    scen.write_text("extends: paper\nduration_s: 8.0\nsettle_after_s: 4.0\n")
+    sitl = ArduSitl(tmp_path, "--lockstep", "--scenario", str(scen))
+    try:
+        c, _ = client(sitl.serial0)
+        c.mav.param_set_send(1, 1, b"ATC_RAT_RLL_P", 0.16, m.MAV_PARAM_TYPE_REAL32)
+        pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3,
+                          condition="PARAM_VALUE.param_id == 'ATC_RAT_RLL_P'")
+        assert pv.param_value == pytest.approx(0.16)
+        r = gvac("offboard", "--connect", f"tcp:127.0.0.1:{sitl.serial1}", "--output", "rates",
+                 "--controller", "tuned-ardupilot", "--scenario", str(scen), "--from-ground",
+                 "--out", str(tmp_path / "o"), "--state-dir", str(tmp_path / "st"), timeout=180)
+    finally:
+        sitl.stop()
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    tcp = read_log_csv(tmp_path / "o" / "log.csv")
+    ctrl, sc = config.load("controller", "tuned-ardupilot"), config.load("scenario", scen)
+    gain = ArduSettings(rat_p=(0.16, 0.135, 0.18))
+    ref = simulate(vehicle, ctrl, sc, output="rates", autopilot="ardupilot", ardupilot_settings=gain).log
+    default = simulate(vehicle, ctrl, sc, output="rates", autopilot="ardupilot").log
+    roll = LOG_COLUMNS.index("state_roll")
+    assert tcp.shape == ref.shape
+    assert np.max(np.abs(tcp[:, roll] - ref[:, roll])) <= 1e-4
+    assert np.max(np.abs(tcp[:, roll] - default[:, roll])) > 1e-3     # the gain did change the flight
+    assert dataclasses.replace(gain, rat_p=ArduSettings().rat_p) == ArduSettings()
+
+
+@pytest.mark.slow
+def test_tuned_ardupilot_survives_rate_gains_twenty_percent_off(vehicle):
+    """The lead is derived for ArduCopter's default ATC_RAT_*_P; a vehicle tuned otherwise must
+    still fly: in process through the same attitude controller, `paper` with every rate P 20 %
+    below or above (the I and D kept) stays within issue 10's bounds after 10 s (5e-3 m,
+    3e-2 rad). (With tuned-rates' k0 of 20 /s the vehicle fell at 18 % off.)"""
+    from gvac.apps import config
+    from gvac.apps.sim import simulate
+    ctrl, scen = config.load("controller", "tuned-ardupilot"), config.load("scenario", "paper")
+    base = ArduSettings().rat_p
+    for scale in (0.8, 1.2):
+        s = ArduSettings(rat_p=tuple(p * scale for p in base))
+        ch = simulate(vehicle, ctrl, scen, output="rates", autopilot="ardupilot", ardupilot_settings=s).metrics["channels"]
+        assert ch["z"]["max_abs_after_settle"] <= 5e-3, scale
+        for c in ("roll", "pitch", "yaw"):
+            assert ch[c]["max_abs_after_settle"] <= 3e-2, (scale, c)

@@ -107,12 +107,16 @@ class ArduPilotSetup:
         self.node.say(f"[offboard] ArduPilot: GUID_OPTIONS restored to {self.original}")
 
     def thrust_to_send(self, thrust_n: float, q_ned_frd) -> float:
-        """The thrust [N] to put in SET_ATTITUDE_TARGET so that ArduCopter's angle boost gives
-        ``thrust_n``: × clamp(cos(tilt), 0.1, 1) with the boost on."""
-        if not self.angle_boost:
-            return thrust_n
-        cos_tilt = frames.quat_to_rotmat(q_ned_frd)[2][2]
-        return thrust_n * min(max(cos_tilt, 0.1), 1.0)
+        return boost_compensated(thrust_n, q_ned_frd, self.angle_boost)
+
+
+def boost_compensated(thrust_n: float, q_ned_frd, angle_boost: bool) -> float:
+    """The thrust [N] to put in SET_ATTITUDE_TARGET so that ArduCopter's angle boost gives
+    ``thrust_n``: × clamp(cos(tilt), 0.1, 1) with the boost on (tilt of ``q_ned_frd``)."""
+    if not angle_boost:
+        return thrust_n
+    cos_tilt = frames.quat_to_rotmat(q_ned_frd)[2][2]
+    return thrust_n * min(max(cos_tilt, 0.1), 1.0)
 
 
 def takeoff_altitude(reference_alt_m: float) -> float:
@@ -127,12 +131,15 @@ def mode_command(mode: int) -> list[float]:
     return [float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mode), 0.0]
 
 
-def after_ack(command: int, phase: str, alt_m: float) -> tuple[str, list]:
-    """The ArduPilot sequence's next phase and commands once ``command`` is ACCEPTED."""
+def after_ack(command: int, phase: str, alt_m: float, from_ground: bool = False) -> tuple[str, list]:
+    """The ArduPilot sequence's next phase and commands once ``command`` is ACCEPTED
+    (``from_ground``: the law flies from the arming on, no take-off)."""
     if command == mavlink.MAV_CMD_DO_SET_MODE and phase == "land-requested":
         return "landing", []
     if command == mavlink.MAV_CMD_DO_SET_MODE:
         return "arming", [PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm")]
+    if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and from_ground:
+        return "flying", []
     if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
         return "takeoff-requested", [PendingCommand(mavlink.MAV_CMD_NAV_TAKEOFF, [0.0] * 6 + [alt_m],
                                                     f"take-off to {alt_m:g} m")]

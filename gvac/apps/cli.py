@@ -75,7 +75,7 @@ def cmd_sim(args) -> int:
     try:
         res = simulate(vehicle, ctrl, scen, physics_rate_hz=args.physics_rate,
                        control_rate_hz=args.control_rate, output=args.output, progress=not args.no_progress,
-                       names=(str(args.controller), str(args.scenario)))
+                       names=(str(args.controller), str(args.scenario)), autopilot=args.autopilot)
     except ValueError as e:
         raise ConfigError(f"command line: {e}") from None
     out = Path(args.out)
@@ -155,7 +155,7 @@ def cmd_offboard(args) -> int:
                            signing_key=_signing_key(args.signing_key), tlog=out / "flight.tlog",
                            log_csv=out / "log.csv",
                            spin_s=args.spin_ms / 1000.0, command_deadline_s=args.command_deadline,
-                           takeover=not args.no_takeover,
+                           takeover=not args.no_takeover, from_ground=args.from_ground,
                            **({"state_dir": Path(args.state_dir)} if args.state_dir else {}))
     if getattr(args, "controller_defaulted", False) and args.output == "rates":
         from . import config
@@ -236,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", choices=("torque", "rates"), default="torque",
                    help="torque: the law's thrust and torques; rates: thrust and body rates through "
                         "the SITL's PX4-style rate loop")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                   help="rates: whose inner loops fly them (ardupilot: the SITL's ArduCopter attitude "
+                        "controller, from the ground)")
     p.set_defaults(func=cmd_sim)
 
     p = sub.add_parser("sitl", help="run the SITL plant as a PX4-like (or ArduCopter-like) MAVLink vehicle "
@@ -282,6 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None, metavar="FILE")
     p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
                    help="busy-wait this long for telemetry before sleeping (gvac fly --lockstep: 2)")
+    p.add_argument("--from-ground", action="store_true",
+                   help="ArduPilot: fly the law from the ground after arming in GUIDED (as gvac sim "
+                        "--autopilot ardupilot), not after a NAV_TAKEOFF hand-over")
     p.add_argument("--state-dir", default=None, metavar="DIR",
                    help="ArduPilot: where the original GUID_OPTIONS is kept while it is changed "
                         "(default ~/.local/state/gvac)")

@@ -83,6 +83,7 @@ class OffboardOptions:
     spin_s: float = 0.0                    # busy-wait for telemetry before sleeping (lockstep)
     state_dir: Path = Path.home() / ".local" / "state" / "gvac"   # ArduPilot: GUID_OPTIONS kept here
     ardupilot_controller: object = None    # flown instead when ArduPilot is found (none chosen)
+    from_ground: bool = False              # ArduPilot: the law from the ground, no take-off hand-over
 
 
 @dataclass
@@ -236,7 +237,7 @@ class OffboardNode(StartSequence):
                 self.say(f"[offboard] {cmd.name}: accepted")
                 done, cmd = cmd, None
                 if self.ardupilot:
-                    phase, more = ardu.after_ack(done.command, phase, takeoff_m)
+                    phase, more = ardu.after_ack(done.command, phase, takeoff_m, self.opt.from_ground)
                     pending.extend(more)
                 elif done.command == mavlink.MAV_CMD_DO_SET_MODE and takeover:
                     phase = "flying"                  # armed already: no arming
@@ -294,7 +295,7 @@ class OffboardNode(StartSequence):
             if phase == "flying" and t_start is None:
                 t_start = state.time_s
                 self.ctrl.reset()
-                if takeover or self.ardupilot:   # from where the vehicle is: filters at its rates, reference joining
+                if takeover or (self.ardupilot and not self.opt.from_ground):   # from where the vehicle is: filters at its rates, reference joining
                     here = VehicleState(0.0, state.p_ned_m, state.v_ned_mps, state.q_ned_frd, state.omega_frd_radps)
                     if hasattr(self.ctrl, "start_from"):
                         self.ctrl.start_from(here)

@@ -14,10 +14,11 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from flight_common import frames
 from flight_common.px4_loops import Px4Gains, RateLoop
 from flight_common.types import DeliveredWrench
 from flight_common.vehicle import VehicleParams
@@ -54,15 +55,50 @@ def make_plant(vehicle: VehicleParams, scenario: ScenarioParams, physics_rate_hz
                  noise=scenario.noise, seed=scenario.seed)
 
 
+def _ardupilot_loop(plant: Plant, settings):
+    """(command, dt) → (thrust [N], torques [N·m]) through ArduCopter's attitude controller of
+    the ArduPilot personality, as the SITL flies a GUIDED body-rate target (relaxed on the
+    ground), with GUID_OPTIONS bit 3 (thrust as thrust)."""
+    from types import SimpleNamespace
+
+    from sitl_plant.ardu_loops import ArduAttitudeControl
+    from sitl_plant.ardupilot import THRUST_AS_THRUST, ArduSettings, ArduTarget
+
+    from .ardupilot_link import boost_compensated
+
+    s = settings or ArduSettings()
+    holder = SimpleNamespace(ardu=replace(s, guid_options=s.guid_options | THRUST_AS_THRUST))
+    att = ArduAttitudeControl(holder, plant.vehicle)
+    tmax = plant.vehicle.thrust_max_n
+
+    def step(cmd, dt):
+        x = plant.true_state()
+        if plant.landed:
+            att.follow(x.q_ned_frd)
+        # as SET_ATTITUDE_TARGET carries them: float32 (this loop amplifies a float32 rounding)
+        f32 = lambda v: float(np.float32(v))    # noqa: E731
+        target = ArduTarget(cmd.time_s, None, tuple(f32(w) for w in cmd.rates_frd_radps),
+                            f32(frames.normalize_thrust(cmd.thrust_n, tmax)), True)
+        thrust, torque, _ = att.run(target, x.q_ned_frd, x.omega_frd_radps, x.v_ned_mps, dt, plant.landed)
+        return thrust, torque
+    step.boost_compensated = lambda thrust, q: boost_compensated(thrust, q, bool(holder.ardu.angle_boost))
+    return step
+
+
 def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams, *,
              physics_rate_hz: float | None = None, control_rate_hz: float | None = None,
              output: str = "torque", progress: bool = False,
              names: tuple[str, str] = ("", ""),
-             autopilot_gains: Px4Gains | None = None) -> SimResult:
+             autopilot_gains: Px4Gains | None = None, autopilot: str = "px4",
+             ardupilot_settings=None) -> SimResult:
     """Fly ``scenario`` in process. ``output``: "torque" sends the law's thrust and torques to
     the mixer; "rates" sends thrust and body-rate setpoints through the SITL's PX4-style rate
     loop (the same code the SITL runs for SET_ATTITUDE_TARGET), at the physics rate, with
-    ``autopilot_gains`` (PX4's defaults if None: what a PARAM_SET changes on the SITL)."""
+    ``autopilot_gains`` (PX4's defaults if None: what a PARAM_SET changes on the SITL); with
+    ``autopilot="ardupilot"`` through the ArduPilot personality's attitude controller instead
+    (``sitl_plant.ardu_loops``, ``ardupilot_settings``: ArduCopter's defaults if None), the
+    thrust as thrust (GUID_OPTIONS bit 3) and divided by the angle boost as gvac offboard sends
+    it, from the ground as ``gvac offboard --from-ground`` flies it."""
     phys_hz = physics_rate_hz or scenario.physics_rate_hz
     ctrl_hz = control_rate_hz or scenario.control_rate_hz
     ratio = steps_per_control(phys_hz, ctrl_hz)
@@ -76,6 +112,7 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     if predictor is not None:
         horizon = predictor.horizon(horizon)
     rate_loop = RateLoop(autopilot_gains or Px4Gains(), plant.vehicle) if output == "rates" else None
+    ardu = _ardupilot_loop(plant, ardupilot_settings) if output == "rates" and autopilot == "ardupilot" else None
     current = None
     feedback = isinstance(ctrl, QuadrotorController)
     delivered = None
@@ -101,7 +138,9 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
             else:
                 ref_law = ref
             if feedback:
-                if rate_loop is not None and current is not None:
+                if rate_loop is not None and current is not None and ardu is None:
+                    # (ArduPilot: its angle boost changes the thrust on purpose; as gvac offboard,
+                    # the law is not told what was delivered)
                     delivered = DeliveredWrench(plant.output.thrust_n, plant.output.torque_frd_nm)
                 cmd, status = ctrl.update(meas, ref_law, delivered)
                 if rate_loop is None:
@@ -112,12 +151,16 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
             if predictor is not None:
                 predictor.record(t + horizon, cmd.thrust_n, cmd.torque_frd_nm, cmd.rates_frd_radps)
             rows.append(log_row(t, ref, plant.true_state(), cmd, status))
+            if ardu is not None:         # the thrust as gvac offboard sends it to ArduCopter
+                cmd = replace(cmd, thrust_n=ardu.boost_compensated(cmd.thrust_n, meas.q_ned_frd))
             pending.append((t + latency - 0.5 * dt, cmd))
         while pending and pending[0][0] <= t:
             current = pending.popleft()[1]
             if rate_loop is None:
                 plant.command_wrench(current.thrust_n, current.torque_frd_nm)
-        if rate_loop is not None and current is not None:
+        if ardu is not None and current is not None:
+            plant.command_wrench(*ardu(current, dt))
+        elif rate_loop is not None and current is not None:
             tq, _ = rate_loop.torque(current.rates_frd_radps, plant.x[10:13], dt, plant.landed)
             plant.command_wrench(current.thrust_n, tq)
         plant.step()
