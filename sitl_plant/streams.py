@@ -3,6 +3,7 @@ encoded from the plant, the commander and the onboard loops (PX4's streams, SPEC
 from __future__ import annotations
 
 import math
+import time
 
 from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
@@ -37,6 +38,7 @@ OFFBOARD_STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0, mavlink.MAVLINK_MSG_ID_VFR_HUD: 10.0,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
 }
 GCS_STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 20.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
@@ -44,7 +46,7 @@ GCS_STREAMS = {
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5, mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 5.0,
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
-    mavlink.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: 4.0, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
 }
 STREAMABLE = set(OFFBOARD_STREAMS)
 STATE_MSGS = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0, mavlink.MAVLINK_MSG_ID_ATTITUDE: 1,
@@ -267,4 +269,6 @@ class Telemetry:
                                                  [0] * 8, 0, 0, 0x4756414300000001, [0] * 18)]
         if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             return [self.heartbeat(mav)]
+        if mid == mavlink.MAVLINK_MSG_ID_SYSTEM_TIME:      # the host's UTC, the vehicle's boot time
+            return [mav.system_time_encode(int(time.time() * 1e6), t_ms)]
         return []

@@ -84,6 +84,8 @@ def test_a_ground_station_connect_sequence(tmp_path):
         assert ss.onboard_control_sensors_health & need == need
         for kind in ("BATTERY_STATUS", "GPS_RAW_INT", "VFR_HUD"):
             wait_msg(c, kind, timeout=5)
+        st = wait_msg(c, "SYSTEM_TIME", timeout=3)                   # 1 Hz, as PX4 sends it
+        assert abs(st.time_unix_usec / 1e6 - time.time()) < 5.0 and st.time_boot_ms > 0
         stats = sitl.stop()
     c = stats["counters"]
     assert stats["rejected"] == 1 and c["invalid_field"] == 1 and c["params_set"] == 1   # the NaN set

@@ -22,6 +22,7 @@ import numpy as np
 
 from .controller import Reference
 from .filter import CommandFilter
+from .batch_rates import rate_setpoint
 from .params import GAIN_TYPES, ControllerParams, GainParams, VehicleModel
 from .stepclock import StepClock
 
@@ -209,6 +210,8 @@ class BatchGvac:
         self.k[0] = -np.array([m.gravity_mps2 for m in models])
         self.u_min = np.vstack([np.array([m.thrust_min_n for m in models]), -tq])
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
+        self.headroom = np.array([p.yaw_headroom == "reference" for p in params])
+        self.span_half = 0.5 * (self.u_max[0] - self.u_min[0])
         self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
         self.dt_max_s = p0.dt_max_s
         self.ff = np.array([p.feedforward == "rigid_body" for p in params])
@@ -273,7 +276,12 @@ class BatchGvac:
             ff = rigid_body_torque(roll, pitch, rates, w, nu[1:], j)
             tau = np.where(self.ff, ff, tau)
         u = np.vstack((u_z, tau))
-        u_sat = np.where(u > self.u_max, self.u_max, np.where(u < self.u_min, self.u_min, u))
+        u_max = self.u_max
+        if self.headroom.any():               # thrust_ceiling of J_z·|ψ̈_d| (yaw_headroom)
+            need = np.minimum(j[2] * abs(ref.euler_acc_radps2[2]), u_max[3])
+            u_max = np.vstack((np.where(self.headroom, u_max[0] - self.span_half * np.minimum(
+                need / u_max[3], 1.0), u_max[0]), u_max[1:]))
+        u_sat = np.where(u > u_max, u_max, np.where(u < self.u_min, self.u_min, u))
         u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
         self._held = (u, u_sat, b_z, roll, pitch)
         z1, _, v1, v2, zeta1, zeta2, _, _, alpha, _, x_c_dot = self._step[:11]
@@ -281,27 +289,9 @@ class BatchGvac:
                          u, u_sat, u != u_sat, cut, self.clock.gaps_clamped)
         body = None
         if rates_out:
-            body = self._rate_setpoint(roll, pitch, alpha[1:], x_c_dot[1:], dt)
+            body = rate_setpoint(self, roll, pitch, alpha[1:], x_c_dot[1:], dt)
         self.last_cut = cut
         return BatchCommand(u_sat[0], u_sat[1:], body), st
-
-    def _rate_setpoint(self, roll, pitch, alpha, x_c_dot, dt):
-        """``QuadrotorController._rate_setpoint``: clip(W⁻¹α + T·HP₂(HP(ω̇_α))) per body axis."""
-        lim = self.alpha_limit[1:]
-        a = np.minimum(np.maximum(alpha, -lim), lim)
-        sphi, cphi, sth, cth = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
-        body = np.stack((a[0] - sth * a[2], cphi * a[1] + sphi * cth * a[2],
-                         -sphi * a[1] + cphi * cth * a[2]))
-        lead, c1, c2, xd, (dphi, dth, dpsi) = self.lead[1:], self.corner[1:], self.corner2[1:], x_c_dot, a
-        dw = np.stack((xd[0] - sth * xd[2] - cth * dth * dpsi,
-                       cphi * xd[1] + sphi * cth * xd[2] - sphi * dphi * dth
-                       + (cphi * cth * dphi - sphi * sth * dth) * dpsi,
-                       -sphi * xd[1] + cphi * cth * xd[2] - cphi * dphi * dth
-                       + (-sphi * cth * dphi - cphi * sth * dth) * dpsi))
-        if dt > 0.0:                                   # dw: frames.euler_motion_to_body's
-            self._lead_lp += np.where(c1 > 0.0, -np.expm1(-c1 * dt), 0.0) * (dw - self._lead_lp)
-            self._lead_lp2 += np.where(c2 > 0.0, -np.expm1(-c2 * dt), 0.0) * ((dw - self._lead_lp) - self._lead_lp2)
-        return np.minimum(np.maximum(body + lead * ((dw - self._lead_lp) - self._lead_lp2), -lim), lim)
 
     def _euler_rates(self, roll, pitch, w):
         """``frames.body_to_euler_rates`` with cos θ guarded at cos(max_tilt), as the law."""

@@ -13,7 +13,7 @@ from flight_common.types import DeliveredWrench, VehicleState
 
 from .adaptive import delta_schedule
 from .channel import Channel, ChannelStatus, clip_control
-from .params import ControllerParams, VehicleModel
+from .params import ControllerParams, VehicleModel, thrust_ceiling
 from .stepclock import StepClock
 
 CHANNELS = ("z", "roll", "pitch", "yaw")
@@ -88,6 +88,7 @@ class QuadrotorController:
                          Channel(params.yaw, wrap=True))
         self._cos_min = math.cos(params.max_tilt_rad)
         self._ff = params.feedforward == "rigid_body"
+        self._headroom = params.yaw_headroom == "reference"
         tq = model.torque_max_nm
         self._range = (model.thrust_max_n - model.thrust_min_n, 2 * tq[0], 2 * tq[1], 2 * tq[2])
         self.reset()
@@ -141,7 +142,10 @@ class QuadrotorController:
             tau = (j[0] * nu[0], j[1] * nu[1], j[2] * nu[2])     # b_i = 1/J_i, k_i = 0
         tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
         u = (u_z, *tau)
-        u_sat = (clip_control(u_z, model.thrust_min_n, model.thrust_max_n),
+        t_max = model.thrust_max_n
+        if self._headroom:                    # the yaw torque the reference needs, J_z·|ψ̈_d|
+            t_max = thrust_ceiling(model, min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2]))
+        u_sat = (clip_control(u_z, model.thrust_min_n, t_max),
                  clip_control(tau[0], -tq[0], tq[0]), clip_control(tau[1], -tq[1], tq[1]),
                  clip_control(tau[2], -tq[2], tq[2]))
         self._held = (u, u_sat, b_z, roll, pitch)

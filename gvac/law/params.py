@@ -9,6 +9,7 @@ from flight_common.vehicle import VehicleParams
 
 GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
 FEEDFORWARDS = ("none", "rigid_body")
+YAW_HEADROOMS = ("none", "reference")
 VEHICLE_CUTS = ("compensate", "freeze", "ignore")
 INF = math.inf
 
@@ -116,8 +117,14 @@ class ControllerParams:
     delay_compensation: float | str = delay_compensation_param()
     feedforward: str = param("none", doc="known drift of the attitude channels: none (k = 0, "
                                          "the article's reading) or rigid_body (SPEC §1)")
+    yaw_headroom: str = param("none", doc="none, or reference: the altitude's thrust stops short "
+                              "of the maximum by what leaves the mixer the yaw torque J_z·|ψ̈_d| "
+                              "that the reference needs (thrust_ceiling)")
 
     def __post_init__(self):
+        if self.yaw_headroom not in YAW_HEADROOMS:
+            raise ValueError(f"yaw_headroom must be one of {', '.join(YAW_HEADROOMS)}, "
+                             f"got {self.yaw_headroom!r}")
         if self.feedforward not in FEEDFORWARDS:
             raise ValueError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, "
                              f"got {self.feedforward!r}")
@@ -133,6 +140,15 @@ class VehicleModel:
     torque_max_nm: tuple[float, float, float]
     thrust_min_n: float = 0.0
     motor_time_constant_s: float = 0.0    # first-order motor lag (delay compensation only)
+
+
+def thrust_ceiling(m: VehicleModel, yaw_torque_nm: float) -> float:
+    """The law's thrust limit [N] with ``yaw_headroom``: T_max less the collective headroom H
+    that a yaw torque τ needs. Yaw comes from one rotor pair up by d and the other down
+    by d (the collective unchanged), τ = 4·c·d with c = τ_max,yaw / (2·ΔT_rotor), and d ≤ H/4 at
+    the top, so H = (T_max − T_min)/2 · |τ|/τ_max,yaw (|τ| capped at τ_max,yaw)."""
+    share = min(abs(yaw_torque_nm) / m.torque_max_nm[2], 1.0) if m.torque_max_nm[2] > 0.0 else 0.0
+    return m.thrust_max_n - 0.5 * (m.thrust_max_n - m.thrust_min_n) * share
 
 
 def vehicle_model(v: VehicleParams) -> VehicleModel:

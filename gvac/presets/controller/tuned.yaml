@@ -1,5 +1,9 @@
 # GVAC defaults that meet the tracking and gust bounds of the tests (README: "Presets").
 delta: {delta0: 1.0, beta: 0.5, delta_min: 0.02}
+# Issue 12: the altitude's thrust leaves the mixer the yaw torque the reference needs,
+# J_z·|ψ̈_d| (law.md, "yaw headroom"); it matters only where the collective is at its limit
+# (`aggressive`: yaw RMSE 1.40 → 0.65 rad, roll and pitch within 3 %; no other scenario moves).
+yaw_headroom: reference
 defaults:
   omega_n: 100.0         # ω_n·dt = 0.4 at 250 Hz; the filter is discretised exactly
   eta: 1.0
