@@ -11,9 +11,10 @@ targets, reduced to what this vehicle needs (docs/ardupilot.md says what is left
 - Rate PID with ArduCopter's ATC_RAT_* gains (normalised torque × the vehicle's maximum, D on
   the measured rate, the integrator within ±IMAX).
 - Thrust as thrust (GUID_OPTIONS bit 3): throttle × the angle boost of ATC_ANGLE_BOOST,
-  1/clamp(cos(target tilt), 0.1, 1), and the inverted-flight factor clamp(10 cos(tilt), 0, 1)
-  (AC_AttitudeControl_Multi::get_throttle_boosted); else a climb rate flown by a vertical
-  velocity PI (PSC_VELZ_P) with the same boost.
+  1/clamp(cos(tilt), 0.1, 1) with the body's current lean (``_thrust_angle``, as
+  thrust_vector_rotation_angles sets it), and the inverted-flight factor clamp(10 cos(tilt),
+  0, 1) (AC_AttitudeControl_Multi::get_throttle_boosted); else a climb rate flown by a
+  vertical velocity PI (PSC_VELZ_P) with the same boost.
 - On the ground the attitude target follows the vehicle (ArduCopter relaxes its attitude
   controller while landed), so rates asked before lift-off do not wind up an attitude error.
 - GUID_TIMEOUT: no target for that long, and the vehicle levels (identity attitude target,
@@ -92,10 +93,8 @@ class ArduAttitudeControl:
 
     def _thrust(self, t: ArduTarget, q, v_ned, dt: float) -> float:
         a, v = self.c.ardu, self.v
-        rq = frames.quat_to_rotmat(q)
-        rt = frames.quat_to_rotmat(self.target)
-        cos_tilt, cos_target = rq[2][2], rt[2][2]
-        boost = 1.0 / min(max(cos_target, 0.1), 1.0) if a.angle_boost else 1.0
+        cos_tilt = frames.quat_to_rotmat(q)[2][2]      # the body's lean (_thrust_angle)
+        boost = 1.0 / min(max(cos_tilt, 0.1), 1.0) if a.angle_boost else 1.0
         inverted = min(max(10.0 * cos_tilt, 0.0), 1.0) if a.angle_boost else 1.0
         if t.use_thrust:
             throttle = t.value * inverted * boost

@@ -31,10 +31,13 @@ from .params import INT8, INT16, INT32, REAL32, ParamDef
 STABILIZE, ACRO, ALT_HOLD, AUTO, GUIDED, LOITER_MODE, RTL, CIRCLE = 0, 1, 2, 3, 4, 5, 6, 7
 LAND_MODE, DRIFT, SPORT, POSHOLD, BRAKE, SMART_RTL, GUIDED_NOGPS = 9, 11, 13, 16, 17, 21, 20
 MODE_NAMES = {STABILIZE: "STABILIZE", ACRO: "ACRO", ALT_HOLD: "ALT_HOLD", AUTO: "AUTO", GUIDED: "GUIDED",
-              LOITER_MODE: "LOITER", RTL: "RTL", CIRCLE: "CIRCLE", LAND_MODE: "LAND", POSHOLD: "POSHOLD",
-              BRAKE: "BRAKE", GUIDED_NOGPS: "GUIDED_NOGPS"}
+              LOITER_MODE: "LOITER", RTL: "RTL", CIRCLE: "CIRCLE", LAND_MODE: "LAND", DRIFT: "DRIFT",
+              SPORT: "SPORT", POSHOLD: "POSHOLD", BRAKE: "BRAKE", SMART_RTL: "SMART_RTL",
+              GUIDED_NOGPS: "GUIDED_NOGPS"}
 GUIDED_MODES = (GUIDED, GUIDED_NOGPS)
-ARMABLE = (STABILIZE, ACRO, ALT_HOLD, GUIDED, LOITER_MODE, POSHOLD, BRAKE, GUIDED_NOGPS)
+ARMABLE = (STABILIZE, ACRO, ALT_HOLD, GUIDED, LOITER_MODE, DRIFT, SPORT, POSHOLD, GUIDED_NOGPS)
+# FS_GCS_ENABLE → the mode it ends in here (no mission, no SmartRTL path: their fall-backs)
+FS_GCS_ACTION = {1: RTL, 2: RTL, 3: RTL, 4: LAND_MODE, 5: LAND_MODE, 6: RTL, 7: LAND_MODE}
 # what the vehicle does in each mode here (no RC: the pilot modes hold where they are)
 BEHAVIOUR = {LAND_MODE: LAND, GUIDED: OFFBOARD, GUIDED_NOGPS: OFFBOARD}
 THRUST_AS_THRUST = 1 << 3          # GUID_OPTIONS bit 3: SetAttitudeTarget_ThrustAsThrust
@@ -195,7 +198,8 @@ class ArduCommander(Commander):
             return
         t = self.now()
         if landed and not self.airborne_since_arm and self.mode != TAKEOFF and not self.angle_mode \
-                and self.armed_at is not None and t - self.armed_at >= self.ardu.disarm_delay_s:
+                and self.ardu.disarm_delay_s > 0.0 and self.armed_at is not None \
+                and t - self.armed_at >= self.ardu.disarm_delay_s:           # 0: never
             self.disarm("Disarming motors")
             return
         if self.ardu_mode == RTL and self.mode == LOITER:
@@ -203,16 +207,28 @@ class ArduCommander(Commander):
             if math.hypot(s.p_ned_m[0], s.p_ned_m[1]) < RTL_REACHED_M and abs(s.p_ned_m[2] - self.hold_sp[2]) < 0.5:
                 self.set_mode(*LAND)
         a = self.ardu
-        if a.fs_gcs_enable in (1, 5) and self.peer_heartbeat_t is not None and not self.failsafe \
+        if a.fs_gcs_enable in FS_GCS_ACTION and self.peer_heartbeat_t is not None and not self.failsafe \
                 and t - self.peer_heartbeat_t > a.fs_gcs_timeout_s and not landed:
             self.failsafe = True
             self.failsafe_since = t
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe")
-            self.change_mode(RTL if a.fs_gcs_enable == 1 else LAND_MODE)
+            self.change_mode(FS_GCS_ACTION[a.fs_gcs_enable])
         super_update_land(self, landed, t)
 
     def heartbeat_from_peer(self) -> None:
+        """The link's peer is heard: the GCS failsafe clears (the mode it chose stays)."""
         self.peer_heartbeat_t = self.now()
+        if self.failsafe:
+            self.failsafe = False
+            self.text(mavlink.MAV_SEVERITY_INFO, "GCS Failsafe Cleared")
+
+    def target_refused(self) -> None:
+        """A SET_ATTITUDE_TARGET ArduCopter drops (thrust ignored, q not unit) in GUIDED: it
+        leaves angle control and holds position (mode_guided.init)."""
+        if self.ardu_mode in GUIDED_MODES and self.angle_mode:
+            self.angle_mode = False
+            self._hold_here()
+            self.mode, self.mode_count = OFFBOARD, self.mode_count + 1
 
 
 def super_update_land(c: Commander, landed: bool, t: float) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import socket
 
-from mavlink_bridge.link import codec, setup_signing
+from mavlink_bridge.link import codec, reset_parser, setup_signing
 
 from .streams import StreamSchedule
 
@@ -132,15 +132,20 @@ class TcpEndpoint:
             self.client.close()
         self.client, self.remote = None, None
         self.out = bytearray()
+        reset_parser(self.mav)          # a new client's bytes do not continue an old frame
 
     def send(self, msg) -> None:
         data = msg.pack(self.mav)
-        if self.client is not None:
-            self.out += data
+        if self.client is None:
+            return
+        if len(self.out) > MAX_PENDING:     # a client that does not read: whole messages are
+            self.dropped_bytes += len(data)     # dropped, so no frame is ever cut
+            return
+        self.out += data
 
     def flush(self) -> None:
         """Send what is queued; what the socket does not take waits for the next flush (so no
-        frame is cut), up to MAX_PENDING bytes, beyond which the backlog is dropped (counted)."""
+        frame is cut); ``send`` stops queueing beyond MAX_PENDING bytes (counted)."""
         if self.client is None:
             self.out = bytearray()
             return
@@ -155,9 +160,6 @@ class TcpEndpoint:
             self._drop_client()
             return
         self.out = data[n:]
-        if len(self.out) > MAX_PENDING:
-            self.dropped_bytes += len(self.out)
-            self.out = bytearray()
 
     def close(self) -> None:
         self._drop_client()

@@ -264,6 +264,8 @@ class SitlServer(CommandHandling):
             return True
         if payload:
             self.log(f"[sitl] dropped: {payload}")
+        if self.ardupilot and payload and msg.get_type() == "SET_ATTITUDE_TARGET":   # dropped as invalid
+            self.commander.target_refused()
         return False
 
     def on_setpoint(self, sp, stamp_us: int, sender=(0, 0)) -> bool:

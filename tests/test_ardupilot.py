@@ -65,8 +65,10 @@ def ardu_vehicle(**settings):
     c = ArduCommander(CommanderSettings(), ArduSettings(**settings), now=lambda: plant.t,
                       where=plant.true_state, text=lambda *a: None, announce=lambda: None)
     ob = ArduOnboard(plant, Px4Gains(), c)
-    plant.x[2] = -2.0                                          # 2 m up, at rest
-    plant.landed = False
+    plant.x[2] = -2.0                                          # 2 m up, at rest, hovering:
+    plant.landed = False                                       # the rotors at the weight
+    plant.motors = [v.mass_kg * v.gravity_mps2 / 4.0] * 4
+    plant.motor_cmd = list(plant.motors)
     c.change_mode(4)
     c.arm(1.0, 21196.0, False)                                 # forced: in the air
     return v, plant, c, ob
@@ -86,11 +88,11 @@ def fly_for(plant, c, ob, seconds, target=None, every=None):
 
 def test_angle_boost_holds_altitude_through_a_tilt_with_thrust_as_thrust():
     """GUID_OPTIONS bit 3, an attitude target at 20° roll, throttle = the level hover fraction
-    m·g/T_max, for 1 s. Without ATC_ANGLE_BOOST the vertical force falls short by
-    m·g·(1 − cos 20°): a sink of ½·g(1 − cos 20°)·t² = 0.295 m in 1 s (± 0.1 m for the 0.2 s
-    the tilt takes and the drag). With it the throttle is divided by cos 20° and that deficit
-    is gone: what is left is the body-frame drag of the sideways speed the tilt builds (2.6 m/s,
-    0.9 m/s of it along the tilted body z), under a quarter of the sink without."""
+    m·g/T_max, for 1 s from a hover. Without ATC_ANGLE_BOOST the vertical force falls short by
+    m·g·(1 − cos 20°), 0.59 m/s², from when the tilt is reached (by 0.45 s, ArduCopter's angle
+    loop) to the end: a sink between ½·0.59·0.55² = 0.089 m and ½·0.59·1² = 0.295 m (+3 cm for
+    the body-frame drag of the sideways speed the tilt builds, 2.6 m/s). With it the throttle is
+    divided by cos(lean) and only that drag is left: under 3 cm."""
     from sitl_plant.ardupilot import ArduTarget
     q20 = (math.cos(math.radians(10)), math.sin(math.radians(10)), 0.0, 0.0)
     drops = {}
@@ -99,9 +101,9 @@ def test_angle_boost_holds_altitude_through_a_tilt_with_thrust_as_thrust():
         hover = v.mass_kg * v.gravity_mps2 / v.thrust_max_n
         fly_for(plant, c, ob, 1.0, ArduTarget(0.0, q20, (0.0, 0.0, 0.0), hover, True), every=4)
         drops[boost] = -plant.x[2] - 2.0
-    sink = 0.5 * 9.8 * (1 - math.cos(math.radians(20)))
-    assert -sink - 0.1 <= drops[0] <= -sink + 0.1, drops
-    assert abs(drops[1]) <= 0.25 * abs(drops[0]), drops
+    deficit = 9.8 * (1 - math.cos(math.radians(20)))
+    assert -(0.5 * deficit + 0.03) <= drops[0] <= -0.5 * deficit * 0.55 ** 2, drops
+    assert abs(drops[1]) <= 0.03, drops
 
 
 def test_guid_timeout_levels_the_vehicle_and_holds_its_height():
@@ -124,6 +126,29 @@ def test_guid_timeout_levels_the_vehicle_and_holds_its_height():
     roll, pitch, _ = frames.quat_to_euler(s.q_ned_frd)
     assert abs(roll) < 0.02 and abs(pitch) < 0.02 and abs(s.v_ned_mps[2]) < 0.05
     assert c.mode_name() == "GUIDED" and c.armed and not c.failsafe
+
+
+def test_a_dropped_target_leaves_angle_control_for_a_position_hold():
+    """ArduCopter drops a SET_ATTITUDE_TARGET with a non-unit quaternion and calls
+    mode_guided.init: angle control ends and GUIDED holds where the vehicle is (not the last
+    target, not until GUID_TIMEOUT). In process: 0.5 s at 15° pitch (0.7 m/s forward), then the
+    refusal: 2.5 s later the vehicle is back within 0.1 m of where it was refused; flying on
+    the held target instead, it is more than 2 m away after the same time."""
+    from sitl_plant.ardupilot import ArduTarget
+    q15 = (math.cos(math.radians(7.5)), 0.0, math.sin(math.radians(7.5)), 0.0)
+    last = ArduTarget(0.0, q15, (0.0, 0.0, 0.0), 0.0, False)
+    away = {}
+    for refused in (True, False):
+        v, plant, c, ob = ardu_vehicle()
+        fly_for(plant, c, ob, 0.5, last, every=4)
+        assert c.offboard
+        here = plant.true_state().p_ned_m
+        if refused:
+            c.target_refused()
+            assert not c.offboard and c.mode_name() == "GUIDED"
+        fly_for(plant, c, ob, 2.5, last)               # the server still holds the old target
+        away[refused] = math.dist(plant.true_state().p_ned_m, here)
+    assert away[True] < 0.1 and away[False] > 2.0, away
 
 
 def test_gcs_failsafe_lands_when_the_heartbeats_stop():

@@ -175,7 +175,7 @@ def test_latency_compensated_on_the_rates_path(vehicle):
     """The same on the rates path (thrust and body rates through the PX4 rate loop):
     compensated, roll and yaw RMSE within 1.2× of `paper`'s; off, every attitude channel's
     RMSE is above the compensated one. (Before the lead inverted the rate loop, `off` lost
-    the altitude here; with it, 10 ms uncompensated roughly doubles the attitude RMSE.)"""
+    the altitude here; with it, 10 ms uncompensated costs 1.4–2.0× on the attitude RMSE.)"""
     ctrl = config.load("controller", "tuned-rates")
     scen = {k: config.load("scenario", k) for k in ("paper", "latency")}
     runs = {(s, c): simulate(vehicle, dataclasses.replace(ctrl, delay_compensation=c), scen[s],

@@ -27,8 +27,9 @@ from .commands import PendingCommand
 
 GUIDED, LAND = 4, 9
 THRUST_AS_THRUST = 1 << 3
-TAKEOFF_TOLERANCE_M = 0.05         # the hand-over: within this of the take-off altitude …
-TAKEOFF_STEADY_MPS = 0.05          # … and climbing or sinking slower than this
+TAKEOFF_TOLERANCE_M = 0.1          # the hand-over: within this of the take-off altitude …
+TAKEOFF_STEADY_MPS = 0.1           # … and climbing or sinking slower than this
+TAKEOFF_TIMEOUT_S = 30.0           # telemetry time from NAV_TAKEOFF to the hand-over, at most
 MIN_TAKEOFF_M = 0.5
 
 
@@ -106,6 +107,15 @@ class ArduPilotSetup:
         self.state_file.unlink()
         self.node.say(f"[offboard] ArduPilot: GUID_OPTIONS restored to {self.original}")
 
+    def land(self) -> None:
+        """LAND, asked three times without waiting for an ACK (the process is stopping)."""
+        n = self.node
+        for _ in range(3):
+            n.conn.mav.command_long_send(n.target[0], n.target[1], mavlink.MAV_CMD_DO_SET_MODE, 0,
+                                         *mode_command(LAND), 0.0, 0.0, 0.0, 0.0)
+        n.say("[offboard] ArduPilot: LAND asked (GUIDED would fly the last target for GUID_TIMEOUT, "
+              "then hold level without position)")
+
     def thrust_to_send(self, thrust_n: float, q_ned_frd) -> float:
         return boost_compensated(thrust_n, q_ned_frd, self.angle_boost)
 
@@ -123,8 +133,11 @@ def takeoff_altitude(reference_alt_m: float) -> float:
     return max(reference_alt_m, MIN_TAKEOFF_M)
 
 
-def steady_at(state, alt_m: float) -> bool:
-    return abs(-state.p_ned_m[2] - alt_m) <= TAKEOFF_TOLERANCE_M and abs(state.v_ned_mps[2]) <= TAKEOFF_STEADY_MPS
+def steady_at(state, alt_m: float, z_armed_ned_m: float = 0.0) -> bool:
+    """At ``alt_m`` above where the vehicle armed (NAV_TAKEOFF's altitude is above home, z NED
+    is from the estimator's origin) and steady."""
+    return (abs((z_armed_ned_m - state.p_ned_m[2]) - alt_m) <= TAKEOFF_TOLERANCE_M
+            and abs(state.v_ned_mps[2]) <= TAKEOFF_STEADY_MPS)
 
 
 def mode_command(mode: int) -> list[float]:

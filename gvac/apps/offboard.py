@@ -135,6 +135,7 @@ class OffboardNode(StartSequence):
         self.ardupilot = False
         self.ardu: ardu.ArduPilotSetup | None = None
         self._q = (1.0, 0.0, 0.0, 0.0)             # the attitude of the sample being answered
+        self._z = 0.0                              # and its z NED [m]
 
     # ---------------------------------------------------------------- setpoints
     def send_setpoint(self, t_stamp: float, thrust_n: float, torque, rates) -> None:
@@ -189,6 +190,7 @@ class OffboardNode(StartSequence):
         scen = self.scenario
         wall0 = time.perf_counter()
         wall = math.nan
+        z_armed, t_takeoff = 0.0, math.inf
         while True:
             self.heartbeat.tick()
             if self.target is not None:
@@ -238,6 +240,8 @@ class OffboardNode(StartSequence):
                 done, cmd = cmd, None
                 if self.ardupilot:
                     phase, more = ardu.after_ack(done.command, phase, takeoff_m, self.opt.from_ground)
+                    if phase == "takeoff-requested":  # the climb is judged from where it armed
+                        z_armed, t_takeoff = self._z, (self.assembler.last_stamp_ms or 0) / 1000.0
                     pending.extend(more)
                 elif done.command == mavlink.MAV_CMD_DO_SET_MODE and takeover:
                     phase = "flying"                  # armed already: no arming
@@ -284,13 +288,16 @@ class OffboardNode(StartSequence):
                     self.telemetry.heard()
                 continue
             self.telemetry.heard()
-            self._q = state.q_ned_frd
+            self._q, self._z = state.q_ned_frd, state.p_ned_m[2]
             arrived_ns = time.monotonic_ns()
             horizon = self.delay.horizon_s(state.time_s, arrived_ns)
             if self.predictor is not None:
                 horizon = self.predictor.horizon(horizon)      # one horizon for state, reference, record
             # one telemetry sample → one setpoint
-            if phase == "climbing" and ardu.steady_at(state, takeoff_m):
+            if phase in ("takeoff-requested", "climbing") and state.time_s - t_takeoff > ardu.TAKEOFF_TIMEOUT_S:
+                raise OffboardError(f"ArduPilot: not steady at {takeoff_m:g} m {ardu.TAKEOFF_TIMEOUT_S:g} s "
+                                    "after NAV_TAKEOFF")
+            if phase == "climbing" and ardu.steady_at(state, takeoff_m, z_armed):
                 phase = "flying"                  # ArduPilot: the law takes over the hover
             if phase == "flying" and t_start is None:
                 t_start = state.time_s
@@ -356,6 +363,8 @@ class OffboardNode(StartSequence):
 
     def close(self) -> None:
         if self.ardu is not None:
+            if self.autopilot_armed:        # a flight that ended early: GUIDED would hold the last
+                self.ardu.land()            # target for GUID_TIMEOUT, then level and drift
             self.ardu.restore()
         self.inbox.close()
         self.rows.close()

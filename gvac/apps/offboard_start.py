@@ -78,6 +78,11 @@ class StartSequence:
             self.ctrl = make_controller(self.opt.ardupilot_controller, self.model, self.opt.output)
             self.say("[offboard] ArduPilot: flying tuned-ardupilot (its lead inverts ArduCopter's "
                      "attitude controller; tuned-rates' inverts PX4's rate loop)")
+        cp = getattr(self.ctrl, "params", None)
+        if hasattr(cp, "yaw") and not any(getattr(cp, c).rate_lead_corner2_radps for c in ("roll", "pitch", "yaw")):
+            self.say("[offboard] warning: ArduPilot: this controller's rate lead is not the one for "
+                     "ArduCopter's attitude controller (no rate_lead_corner2_radps); tuned-ardupilot "
+                     "has it, and without it the vehicle may fall (docs/ardupilot.md)")
         self.ardu = ardu.ArduPilotSetup(self, self.opt.state_dir)
         try:
             self.ardu.prepare()

@@ -99,6 +99,11 @@ def simulate(vehicle: VehicleParams, controller: AnyControllerParams, scenario: 
     (``sitl_plant.ardu_loops``, ``ardupilot_settings``: ArduCopter's defaults if None), the
     thrust as thrust (GUID_OPTIONS bit 3) and divided by the angle boost as gvac offboard sends
     it, from the ground as ``gvac offboard --from-ground`` flies it."""
+    if autopilot not in ("px4", "ardupilot"):
+        raise ValueError(f"autopilot must be px4 or ardupilot, got {autopilot!r}")
+    if autopilot == "ardupilot" and output != "rates":
+        raise ValueError("the ArduPilot personality takes body rates only: output must be rates "
+                         "(ArduPilot has no torque input)")
     phys_hz = physics_rate_hz or scenario.physics_rate_hz
     ctrl_hz = control_rate_hz or scenario.control_rate_hz
     ratio = steps_per_control(phys_hz, ctrl_hz)

@@ -212,6 +212,7 @@ class BatchGvac:
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
         self.headroom = np.array([p.yaw_headroom == "reference" for p in params])
         self.span_half = 0.5 * (self.u_max[0] - self.u_min[0])
+        self.weight = np.minimum(self.mass * np.array([m.gravity_mps2 for m in models]), self.u_max[0])
         self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
         self.dt_max_s = p0.dt_max_s
         self.ff = np.array([p.feedforward == "rigid_body" for p in params])
@@ -279,8 +280,8 @@ class BatchGvac:
         u_max = self.u_max
         if self.headroom.any():               # thrust_ceiling of J_z·|ψ̈_d| (yaw_headroom)
             need = np.minimum(j[2] * abs(ref.euler_acc_radps2[2]), u_max[3])
-            u_max = np.vstack((np.where(self.headroom, u_max[0] - self.span_half * np.minimum(
-                need / u_max[3], 1.0), u_max[0]), u_max[1:]))
+            u_max = np.vstack((np.where(self.headroom, np.maximum(u_max[0] - self.span_half * np.minimum(
+                need / u_max[3], 1.0), self.weight), u_max[0]), u_max[1:]))
         u_sat = np.where(u > u_max, u_max, np.where(u < self.u_min, self.u_min, u))
         u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
         self._held = (u, u_sat, b_z, roll, pitch)

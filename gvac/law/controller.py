@@ -89,6 +89,7 @@ class QuadrotorController:
         self._cos_min = math.cos(params.max_tilt_rad)
         self._ff = params.feedforward == "rigid_body"
         self._headroom = params.yaw_headroom == "reference"
+        self._weight = min(model.mass_kg * model.gravity_mps2, model.thrust_max_n)
         tq = model.torque_max_nm
         self._range = (model.thrust_max_n - model.thrust_min_n, 2 * tq[0], 2 * tq[1], 2 * tq[2])
         self.reset()
@@ -143,8 +144,9 @@ class QuadrotorController:
         tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
         u = (u_z, *tau)
         t_max = model.thrust_max_n
-        if self._headroom:                    # the yaw torque the reference needs, J_z·|ψ̈_d|
-            t_max = thrust_ceiling(model, min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2]))
+        if self._headroom:                    # the yaw torque the reference needs, J_z·|ψ̈_d|,
+            t_max = max(thrust_ceiling(model, min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2])),
+                        self._weight)         # never below the weight
         u_sat = (clip_control(u_z, model.thrust_min_n, t_max),
                  clip_control(tau[0], -tq[0], tq[0]), clip_control(tau[1], -tq[1], tq[1]),
                  clip_control(tau[2], -tq[2], tq[2]))

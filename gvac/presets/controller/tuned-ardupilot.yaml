@@ -10,9 +10,9 @@
 # P = I = 0.135 → 0.1249 s, 1.0 rad/s; yaw a = 0.04/0.256 = 0.1563, P 0.18, I 0.018 →
 # 0.8681 s, 0.1 rad/s. Re-derive them for other ATC_RAT_* or ATC_ANG_* gains.
 # The first step is softer than tuned-rates' (k0 10 /s, not 20): ArduCopter's own loops are
-# slow here (angle 4.5 /s, yaw rate 1.15 /s), and with k0 20 a rate P 18 % off the one the lead
-# was derived for (ATC_RAT_RLL_P 0.16 or 0.11 for 0.135) made the vehicle fall, in process;
-# with k0 10 it flies within 1.0e-2 rad (docs/ardupilot.md).
+# slow here (angle 4.5 /s, yaw rate 1.15 /s), and with k0 20 a roll rate P off the one the lead
+# was derived for (ATC_RAT_RLL_P 0.16 or 0.12 for 0.135) made the vehicle fall, in process;
+# with k0 10 every rate P 20 % off flies within 1.1e-2 rad (docs/ardupilot.md).
 extends: tuned-rates
 roll: {rate_lead_s: 0.1249, rate_lead_corner_radps: 1.0, rate_lead_corner2_radps: 4.5,
        gain_v1: {k0: 10.0, gmax: 15.0}}
