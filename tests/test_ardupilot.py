@@ -333,8 +333,11 @@ def test_offboard_refuses_the_torque_path_on_ardupilot(tmp_path):
 
 @pytest.mark.slow
 def test_guid_options_left_changed_by_a_crash_is_restored(tmp_path):
-    """A crash left GUID_OPTIONS = 8 with the original (0) on disk: the next start restores it
-    first; at the end of the flight it is 0 again and the file is gone."""
+    """A crash left GUID_OPTIONS = 8 with the original (0) on disk, in the file named by this
+    vehicle's system id and AUTOPILOT_VERSION uid: the next start restores it first; at the
+    end of the flight it is 0 again and the file is gone; another vehicle's file (another uid)
+    is neither applied nor removed."""
+    FILE = "ardupilot-sys1-4756414300000002-guid-options.json"
     sitl = ArduSitl(tmp_path)
     try:
         c, _ = client(sitl.serial0)
@@ -342,7 +345,8 @@ def test_guid_options_left_changed_by_a_crash_is_restored(tmp_path):
         assert c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3).param_value == 8.0
         state = tmp_path / "st"
         state.mkdir()
-        (state / "ardupilot-sys1-guid-options.json").write_text('{"GUID_OPTIONS": 0}\n')
+        (state / "ardupilot-sys1-4756414300000001-guid-options.json").write_text('{"GUID_OPTIONS": 4}\n')
+        (state / FILE).write_text('{"GUID_OPTIONS": 0}\n')       # this vehicle's (its uid)
         scen = tmp_path / "short.yaml"
         scen.write_text("extends: hover\nduration_s: 3.0\nsettle_after_s: 1.0\n")
         r = gvac("offboard", "--connect", f"tcp:127.0.0.1:{sitl.serial1}", "--output", "rates",
@@ -356,7 +360,8 @@ def test_guid_options_left_changed_by_a_crash_is_restored(tmp_path):
     out = r.stdout + r.stderr
     assert "GUID_OPTIONS restored to 0 (left changed by an earlier run" in out
     assert "GUID_OPTIONS 0 → 8" in out and r.returncode == 0, out[-3000:]
-    assert final.param_value == 0.0 and not (state / "ardupilot-sys1-guid-options.json").exists()
+    assert final.param_value == 0.0 and not (state / FILE).exists()
+    assert (state / "ardupilot-sys1-4756414300000001-guid-options.json").exists()   # another's: kept
 
 
 def test_fly_refuses_the_torque_path_on_ardupilot(tmp_path):

@@ -48,7 +48,8 @@ class ArduPilotSetup:
     def __init__(self, node, state_dir: Path, timeout_s: float = 10.0, resend_s: float = 0.3):
         self.node = node
         self.timeout_s, self.resend_s = timeout_s, resend_s
-        self.state_file = Path(state_dir) / f"ardupilot-sys{node.target[0]}-guid-options.json"
+        self.state_dir = Path(state_dir)
+        self.state_file = self.state_dir / f"ardupilot-sys{node.target[0]}-guid-options.json"
         self.original: int | None = None
         self.angle_boost = True
 
@@ -76,8 +77,30 @@ class ArduPilotSetup:
         raise ParamLinkError(f"{name}: no PARAM_VALUE{'' if value is None else f' = {value:g}'} "
                              f"within {self.timeout_s:g} s")
 
+    def _uid(self) -> int:
+        """AUTOPILOT_VERSION.uid (REQUEST_MESSAGE, resent; 0 if none within the timeout)."""
+        n = self.node
+        deadline, next_send = time.monotonic() + self.timeout_s, 0.0
+        while time.monotonic() < deadline:
+            n.heartbeat.tick()
+            if time.monotonic() >= next_send:
+                n.conn.mav.command_long_send(n.target[0], n.target[1], mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                             mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+                next_send = time.monotonic() + self.resend_s
+            msg = n._recv(0.05)
+            if msg is not None and msg.get_type() == "AUTOPILOT_VERSION":
+                return int(msg.uid)
+        return 0
+
     def prepare(self) -> None:
+        """The original GUID_OPTIONS is kept in a file named by the vehicle's system id and its
+        AUTOPILOT_VERSION uid, so a file left by a crash goes back only to that vehicle."""
         say = self.node.say
+        uid = self._uid()
+        self.state_file = self.state_dir / f"ardupilot-sys{self.node.target[0]}-{uid:016x}-guid-options.json"
+        if uid == 0:
+            say("[offboard] ArduPilot: no AUTOPILOT_VERSION uid: the GUID_OPTIONS file is keyed by "
+                "the system id alone")
         if self.state_file.exists():                # a crash left GUID_OPTIONS changed
             saved = json.loads(self.state_file.read_text())["GUID_OPTIONS"]
             self._exchange("GUID_OPTIONS", saved)
