@@ -10,8 +10,12 @@
 # delivered (W J⁻¹ Δτ), and compensating it and the collective shift is what keeps roll and
 # pitch on `aggressive` (measured with `bench/figures.py`: roll, pitch RMSE 0.14, 0.15 rad;
 # 1.32, 0.67 with the default freeze).
+# No yaw headroom (tuned has it): with it, on `aggressive` this law's yaw RMSE falls from 1.05
+# to 0.84 rad but roll and pitch rise from 0.14 and 0.15 to 0.70 and 0.75 rad (measured,
+# `gvac sim --scenario aggressive --controller tuned-ff`).
 extends: tuned
 feedforward: rigid_body
+yaw_headroom: none
 defaults:
   vehicle_cut: compensate
 altitude:
