@@ -25,7 +25,7 @@ from typing import NamedTuple
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import InvalidMessage
 
-from .commander import LAND, LOITER, OFFBOARD, TAKEOFF, Commander, InvalidCommand
+from .commander import LAND, LOITER, OFFBOARD, TAKEOFF, Commander, InvalidCommand, rtl_step
 from .params import INT8, INT16, INT32, REAL32, ParamDef
 
 STABILIZE, ACRO, ALT_HOLD, AUTO, GUIDED, LOITER_MODE, RTL, CIRCLE = 0, 1, 2, 3, 4, 5, 6, 7
@@ -42,7 +42,6 @@ FS_GCS_ACTION = {1: RTL, 2: RTL, 3: RTL, 4: LAND_MODE, 5: LAND_MODE, 6: RTL, 7: 
 BEHAVIOUR = {LAND_MODE: LAND, GUIDED: OFFBOARD, GUIDED_NOGPS: OFFBOARD}
 THRUST_AS_THRUST = 1 << 3          # GUID_OPTIONS bit 3: SetAttitudeTarget_ThrustAsThrust
 ARDUCOPTER_VERSION = (4 << 24) | (5 << 16) | (7 << 8) | 255     # 4.5.7, FIRMWARE_VERSION_TYPE_OFFICIAL
-RTL_REACHED_M = 0.5                # RTL: within this of home horizontally, land
 
 
 @dataclass(frozen=True)
@@ -149,7 +148,7 @@ class ArduCommander(Commander):
         self.angle_mode = False
         self._hold_here()                        # every mode starts where the vehicle is
         if mode == RTL:                          # climb to RTL_ALT if below, go home, land
-            self.hold_sp = (0.0, 0.0, min(self.hold_sp[2], -self.ardu.rtl_alt_m))
+            self.hold_sp = (self.hold_sp[0], self.hold_sp[1], min(self.hold_sp[2], -self.ardu.rtl_alt_m))
         self.mode, self.mode_count = BEHAVIOUR.get(mode, LOITER), self.mode_count + 1
         self.text(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES[mode]}")
         self.announce()
@@ -189,6 +188,10 @@ class ArduCommander(Commander):
         self.mode, self.mode_count = TAKEOFF, self.mode_count + 1
         return mavlink.MAV_RESULT_ACCEPTED
 
+    def rtl(self) -> int:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH: the RTL mode."""
+        return self.change_mode(RTL)
+
     def takeoff_done(self) -> None:
         """The take-off altitude reached: GUIDED holds there."""
         self.mode, self.mode_count = OFFBOARD, self.mode_count + 1
@@ -203,9 +206,7 @@ class ArduCommander(Commander):
             self.disarm("Disarming motors")
             return
         if self.ardu_mode == RTL and self.mode == LOITER:
-            s = self.where()
-            if math.hypot(s.p_ned_m[0], s.p_ned_m[1]) < RTL_REACHED_M and abs(s.p_ned_m[2] - self.hold_sp[2]) < 0.5:
-                self.set_mode(*LAND)
+            rtl_step(self)
         a = self.ardu
         if a.fs_gcs_enable in FS_GCS_ACTION and self.peer_heartbeat_t is not None and not self.failsafe \
                 and t - self.peer_heartbeat_t > a.fs_gcs_timeout_s and not landed:

@@ -29,7 +29,7 @@ from flight_common import frames
 from flight_common.types import VehicleState
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import (
-    MAIN_AUTO, MAIN_OFFBOARD, MODE_NAMES, SUB_AUTO_LAND, SUB_AUTO_LOITER, SUB_AUTO_TAKEOFF)
+    MAIN_AUTO, MAIN_OFFBOARD, MODE_NAMES, SUB_AUTO_LAND, SUB_AUTO_LOITER, SUB_AUTO_RTL, SUB_AUTO_TAKEOFF)
 
 FORCE_ARM_MAGIC = 21196.0
 AIRBORNE_AFTER_S = 1.0          # in the air this long before a landing can be detected
@@ -38,6 +38,9 @@ OFFBOARD = (MAIN_OFFBOARD, 0)
 LOITER = (MAIN_AUTO, SUB_AUTO_LOITER)
 LAND = (MAIN_AUTO, SUB_AUTO_LAND)
 TAKEOFF = (MAIN_AUTO, SUB_AUTO_TAKEOFF)
+RTL = (MAIN_AUTO, SUB_AUTO_RTL)
+RTL_HOME_M = 0.5                # AUTO.RTL: within this of home, land
+RTL_CLIMB_M = 0.1               # AUTO.RTL: within this of the return altitude, fly home
 
 
 class InvalidCommand(ValueError):
@@ -53,6 +56,7 @@ class CommanderSettings:
     stream_live_s: float = 0.5           # a setpoint this recent makes the stream "live"
     home_alt_amsl_m: float = 488.0       # NAV_TAKEOFF's altitude is AMSL
     takeoff_alt_m: float = DEFAULT_TAKEOFF_ALT_M   # MIS_TAKEOFF_ALT [m above home]
+    rtl_return_alt_m: float = 60.0       # RTL_RETURN_ALT [m above home]
 
 
 def _quiet_text(severity: int, text: str) -> None:
@@ -175,6 +179,8 @@ class Commander:
             return mavlink.MAV_RESULT_ACCEPTED
         if (main, sub) == TAKEOFF:
             return self.takeoff(math.nan)
+        if (main, sub) == RTL:
+            return self.rtl()
         return mavlink.MAV_RESULT_UNSUPPORTED
 
     def takeoff_done(self) -> None:
@@ -183,6 +189,21 @@ class Commander:
         target = self.hold_sp
         self.set_mode(*LOITER)
         self.hold_sp = target
+
+    def rtl(self) -> int:
+        """AUTO.RTL (MAV_CMD_NAV_RETURN_TO_LAUNCH): climb to RTL_RETURN_ALT if below it, fly
+        home at that altitude, land there (PX4's RTL without its descend and cone stages)."""
+        if not self.armed:
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, "RTL denied: disarmed")
+            return mavlink.MAV_RESULT_DENIED
+        z = self.where().p_ned_m[2]
+        self.set_mode(*RTL)
+        if not self.airborne_since_arm:          # never flew since arming: land where it is
+            self.set_mode(*LAND)
+            return mavlink.MAV_RESULT_ACCEPTED
+        p = self.where().p_ned_m
+        self.hold_sp = (p[0], p[1], min(z, -self.s.rtl_return_alt_m))      # climb first, in place
+        return mavlink.MAV_RESULT_ACCEPTED
 
     def land(self) -> int:
         self.set_mode(*LAND)
@@ -229,6 +250,20 @@ class Commander:
             self.failsafe_since = t
             self.set_mode(*LOITER)
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: offboard signal lost, holding")
+        if self.mode == RTL:
+            rtl_step(self)
         if self.failsafe and self.mode == LOITER and t - self.failsafe_since >= self.s.failsafe_hold_s:
             self.set_mode(*LAND)
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: landing")
+
+
+def rtl_step(c: Commander) -> None:
+    """RTL's stages on ``c.hold_sp``: climb in place to the return altitude, then home at it,
+    then LAND (PX4's RTL and ArduCopter's, without their descend and cone stages)."""
+    p = c.where().p_ned_m
+    if abs(p[2] - c.hold_sp[2]) >= RTL_CLIMB_M:
+        return
+    if c.hold_sp[:2] != (0.0, 0.0):
+        c.hold_sp = (0.0, 0.0, c.hold_sp[2])
+    elif math.hypot(p[0], p[1]) < RTL_HOME_M:
+        c.set_mode(*LAND)

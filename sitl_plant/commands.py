@@ -31,6 +31,7 @@ class CommandHandling:
             mavlink.MAV_CMD_DO_SET_MODE: lambda p: cmdr.request_mode(p[0], p[1], p[2]),
             mavlink.MAV_CMD_NAV_LAND: lambda p: cmdr.land(),
             mavlink.MAV_CMD_NAV_TAKEOFF: lambda p: cmdr.takeoff(p[6]),
+            mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p: cmdr.rtl(),
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: lambda p: self.cmd_message_interval(link, p),
             mavlink.MAV_CMD_REQUEST_MESSAGE: lambda p: self.cmd_request_message(link, p),
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self.cmd_request_message(

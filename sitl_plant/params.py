@@ -98,6 +98,7 @@ class Params:
             defs.append(ParamDef(name, REAL32, 0.0, hi, *_gain(onboard, field)))
         defs.append(ParamDef("MPC_TILTMAX_AIR", REAL32, 20.0, 89.0, *_gain(onboard, "tilt_max_rad", None, deg)))
         defs.append(ParamDef("MIS_TAKEOFF_ALT", REAL32, 0.0, 80.0, *_setting(commander, "takeoff_alt_m")))
+        defs.append(ParamDef("RTL_RETURN_ALT", REAL32, 0.0, 150.0, *_setting(commander, "rtl_return_alt_m")))
         return cls(defs)
 
     def __len__(self) -> int:

@@ -155,3 +155,45 @@ def test_onboard_loops_restart_their_integrators_at_arming_and_on_a_mode_change(
     ob.pos_ctrl.z_int = 4.0
     ob.control(None)                              # no change: the integrator carries on
     assert ob.pos_ctrl.z_int > 4.0 - bound
+
+
+def test_auto_rtl_climbs_flies_home_and_lands():
+    """AUTO.RTL (MAV_CMD_NAV_RETURN_TO_LAUNCH) from 2 m up at (3, 4) m, RTL_RETURN_ALT 3 m: the
+    vehicle climbs in place to 3 m (within RTL_CLIMB_M, 0.1 m, before it turns home; never
+    above 3.3 m), comes home and lands within RTL_HOME_M (0.5 m) of it, and the land detector
+    disarms it; all in the commander's own modes, in process."""
+    import math
+
+    from flight_common.px4_loops import Px4Gains
+    from gvac.apps import config
+    from gvac.apps.sim import make_plant
+    from mavlink_bridge.link import mavlink2 as mavlink
+    from sitl_plant.commander import Commander, CommanderSettings
+    from sitl_plant.onboard import OnboardLoops
+
+    v = config.load("vehicle", "default")
+    plant = make_plant(v, config.load("scenario", "hover"), 1000.0)
+    plant.x[0], plant.x[1], plant.x[2] = 3.0, 4.0, -2.0
+    plant.landed = False
+    plant.motors = [v.mass_kg * v.gravity_mps2 / 4.0] * 4
+    c = Commander(CommanderSettings(rtl_return_alt_m=3.0), now=lambda: plant.t, where=plant.true_state)
+    ob = OnboardLoops(plant, Px4Gains(), c)
+    assert c.arm(1.0, 21196.0, False) == mavlink.MAV_RESULT_ACCEPTED
+    c.set_mode(*c.mode)
+    for _ in range(2000):                                  # hold 2 s: airborne since arming
+        ob.control(None)
+        plant.step()
+        c.update(plant.landed)
+    assert c.rtl() == mavlink.MAV_RESULT_ACCEPTED and c.mode_name() == "AUTO.RTL"
+    top, landed_at = 0.0, None
+    for _ in range(60000):
+        ob.control(None)
+        plant.step()
+        c.update(plant.landed)
+        top = max(top, -plant.x[2])
+        if not c.armed:
+            landed_at = (plant.x[0], plant.x[1], -plant.x[2])
+            break
+    assert landed_at is not None, (c.mode_name(), plant.x[:3])
+    assert 2.9 <= top <= 3.3
+    assert math.hypot(landed_at[0], landed_at[1]) < 0.5 and abs(landed_at[2]) < 0.05

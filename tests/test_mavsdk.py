@@ -12,7 +12,6 @@ import time
 
 import pytest
 
-from mavsdk.asyncio.plugins.action import ActionError
 from mavsdk.asyncio.plugins.offboard import Attitude, AttitudeRate
 from mavsdk.asyncio.plugins.telemetry import FixType, FlightMode, LandedState
 
@@ -41,7 +40,7 @@ def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
     table = sitl_param_table(vehicle)
     want_int = {d.name for d in table.defs if d.ptype == INT32}
     want_float = {d.name for d in table.defs if d.ptype == REAL32}
-    assert len(want_int) + len(want_float) == len(table) == 32
+    assert len(want_int) + len(want_float) == len(table) == 33          # 3 INT32, 30 REAL32
 
     async def body(c):
         t0 = time.monotonic()
@@ -292,10 +291,9 @@ TAKEOFF_M = 1.5
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(raises=ActionError, strict=True,
-                   reason="the SITL has no AUTO.RTL: MAV_CMD_NAV_RETURN_TO_LAUNCH is ACKed "
-                          "UNSUPPORTED (PX4 flies home at RTL_RETURN_ALT and lands)")
 def test_mavsdk_return_to_launch(tmp_path):
+    """MAVSDK's return_to_launch is ACCEPTED (it was UNSUPPORTED: the SITL had no AUTO.RTL); on
+    the ground, never flown since arming, RTL lands where it is, and the disarm is accepted."""
     async def body(c):
         await c.until(c.telemetry.subscribe_health(), lambda h: h.is_armable)
         await wait(c.action.arm())
