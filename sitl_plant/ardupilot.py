@@ -214,7 +214,8 @@ class ArduCommander(Commander):
             self.failsafe_since = t
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe")
             self.change_mode(FS_GCS_ACTION[a.fs_gcs_enable])
-        super_update_land(self, landed, t)
+        self.land_detector(landed, t, "Land complete", "Disarming motors")   # no offboard loss:
+        # ArduCopter has GUID_TIMEOUT instead
 
     def heartbeat_from_peer(self) -> None:
         """The link's peer is heard: the GCS failsafe clears (the mode it chose stays)."""
@@ -230,25 +231,6 @@ class ArduCommander(Commander):
             self.angle_mode = False
             self._hold_here()
             self.mode, self.mode_count = OFFBOARD, self.mode_count + 1
-
-
-def super_update_land(c: Commander, landed: bool, t: float) -> None:
-    """The base commander's land detector and auto-disarm after a landing (no offboard loss:
-    ArduCopter has GUID_TIMEOUT instead)."""
-    if not landed:
-        if c.air_since is None:
-            c.air_since = t
-        elif t - c.air_since >= 1.0:
-            c.airborne_since_arm = True
-        c.landed_since = None
-    else:
-        c.air_since = None
-    if landed and c.airborne_since_arm:
-        if c.landed_since is None:
-            c.landed_since = t
-            c.text(mavlink.MAV_SEVERITY_INFO, "Land complete")
-        elif t - c.landed_since >= c.s.disarm_after_land_s:
-            c.disarm("Disarming motors")
 
 
 def heartbeat(mav, c: ArduCommander):

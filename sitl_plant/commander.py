@@ -183,6 +183,26 @@ class Commander:
             return self.rtl()
         return mavlink.MAV_RESULT_UNSUPPORTED
 
+    def land_detector(self, landed: bool, t: float, detected: str, disarmed: str) -> bool:
+        """In the air AIRBORNE_AFTER_S since arming, then on the ground: say ``detected``, and
+        ``disarm_after_land_s`` later disarm saying ``disarmed`` (True: it disarmed now)."""
+        if not landed:
+            if self.air_since is None:
+                self.air_since = t
+            elif t - self.air_since >= AIRBORNE_AFTER_S:
+                self.airborne_since_arm = True
+            self.landed_since = None
+        else:
+            self.air_since = None
+        if landed and self.airborne_since_arm:
+            if self.landed_since is None:
+                self.landed_since = t
+                self.text(mavlink.MAV_SEVERITY_INFO, detected)
+            elif t - self.landed_since >= self.s.disarm_after_land_s:
+                self.disarm(disarmed)
+                return True
+        return False
+
     def takeoff_done(self) -> None:
         """The take-off altitude reached: hold there (AUTO.LOITER at the take-off setpoint, as
         PX4 loiters, not where the vehicle came within TAKEOFF_DONE_M of it)."""
@@ -229,21 +249,8 @@ class Commander:
         if not self.armed:
             return
         t = self.now()
-        if not landed:
-            if self.air_since is None:
-                self.air_since = t
-            elif t - self.air_since >= AIRBORNE_AFTER_S:
-                self.airborne_since_arm = True
-            self.landed_since = None
-        else:
-            self.air_since = None
-        if landed and self.airborne_since_arm:
-            if self.landed_since is None:
-                self.landed_since = t
-                self.text(mavlink.MAV_SEVERITY_INFO, "Landing detected")
-            elif t - self.landed_since >= self.s.disarm_after_land_s:
-                self.disarm("Disarmed by landing")
-                return
+        if self.land_detector(landed, t, "Landing detected", "Disarmed by landing"):
+            return
         if self.offboard and self.setpoint_rx_t is not None \
                 and t - self.setpoint_rx_t > self.s.loss_timeout_s:
             self.failsafe = True
