@@ -20,18 +20,13 @@ MAX_DATAGRAM = 1200       # bytes; more queued messages go out in the next datag
 MAX_PENDING = 1 << 16     # bytes a TCP client may leave unread before its backlog is dropped
 
 
-class UdpEndpoint:
-    stream = False
+class _Endpoint:
+    """What both endpoints have: a name, an out-queue, their own codec (signing on it with a key)
+    and stream schedule, and ``sock`` (the bound socket)."""
 
-    def __init__(self, name: str, local_port: int, remote, streams: dict, sysid: int, compid: int,
-                 phys_hz: float, signing_key: bytes | None, link_id: int = 0,
-                 stream_timestamps: dict | None = None):
+    def __init__(self, name: str, streams: dict, sysid: int, compid: int, phys_hz: float,
+                 signing_key: bytes | None, link_id: int, stream_timestamps: dict | None):
         self.name = name
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)   # bursts are not lost
-        self.sock.bind(("127.0.0.1" if remote and remote[0].startswith("127.") else "0.0.0.0", local_port))
-        self.sock.setblocking(False)
-        self.remote = remote
         self.out = bytearray()
         self.mav = codec(sysid, compid)
         self.signing = signing_key is not None
@@ -39,11 +34,25 @@ class UdpEndpoint:
             setup_signing(self.mav, signing_key, link_id, stream_timestamps)
         self.schedule = StreamSchedule(streams, phys_hz)
 
-    def sockets(self) -> list:
-        return [self.sock]
-
     def local_port(self) -> int:
         return self.sock.getsockname()[1]
+
+
+class UdpEndpoint(_Endpoint):
+    stream = False
+
+    def __init__(self, name: str, local_port: int, remote, streams: dict, sysid: int, compid: int,
+                 phys_hz: float, signing_key: bytes | None, link_id: int = 0,
+                 stream_timestamps: dict | None = None):
+        super().__init__(name, streams, sysid, compid, phys_hz, signing_key, link_id, stream_timestamps)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)   # bursts are not lost
+        self.sock.bind(("127.0.0.1" if remote and remote[0].startswith("127.") else "0.0.0.0", local_port))
+        self.sock.setblocking(False)
+        self.remote = remote
+
+    def sockets(self) -> list:
+        return [self.sock]
 
     def receive(self, sock):
         try:
@@ -73,13 +82,13 @@ class UdpEndpoint:
         self.sock.close()
 
 
-class TcpEndpoint:
+class TcpEndpoint(_Endpoint):
     stream = True
 
     def __init__(self, name: str, local_port: int, streams: dict, sysid: int, compid: int,
                  phys_hz: float, signing_key: bytes | None, link_id: int = 0,
                  stream_timestamps: dict | None = None, host: str = "127.0.0.1"):
-        self.name = name
+        super().__init__(name, streams, sysid, compid, phys_hz, signing_key, link_id, stream_timestamps)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)       # the listener
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((host, local_port))
@@ -89,18 +98,9 @@ class TcpEndpoint:
         self.remote = None
         self.refused = 0
         self.dropped_bytes = 0          # telemetry the client did not read in time
-        self.out = bytearray()
-        self.mav = codec(sysid, compid)
-        self.signing = signing_key is not None
-        if self.signing:
-            setup_signing(self.mav, signing_key, link_id, stream_timestamps)
-        self.schedule = StreamSchedule(streams, phys_hz)
 
     def sockets(self) -> list:
         return [self.sock] if self.client is None else [self.sock, self.client]
-
-    def local_port(self) -> int:
-        return self.sock.getsockname()[1]
 
     def receive(self, sock):
         if sock is self.sock:
