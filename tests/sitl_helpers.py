@@ -184,3 +184,19 @@ class Tap(threading.Thread):
         self.join(timeout=1)
         self.to_client.close()
         self.from_sitl.close()
+
+
+def fetch_param_list(c, within_s: float = 2.0) -> dict:
+    """PARAM_REQUEST_LIST, then PARAM_VALUEs for ``within_s``: index → message; asserts that
+    each index comes once and that every index of the count arrived in that time."""
+    t0 = time.monotonic()
+    c.mav.param_request_list_send(1, 1)
+    got, count = {}, None
+    while time.monotonic() - t0 < within_s and (count is None or len(got) < count):
+        pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+        if pv is not None:
+            count = pv.param_count
+            assert pv.param_index not in got
+            got[pv.param_index] = pv
+    assert count is not None and len(got) == count and set(got) == set(range(count))
+    return got

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from sitl_helpers import ROOT, gvac, mavutil
+from sitl_helpers import ROOT, fetch_param_list, gvac, mavutil
 from sitl_plant.ardupilot import ArduSettings, decode_target
 from mavlink_bridge.messages import InvalidMessage
 
@@ -207,16 +207,7 @@ def test_a_ground_station_on_serial0_gets_arducopter(tmp_path):
         c, hb = client(sitl.serial0)
         assert hb.autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.type == m.MAV_TYPE_QUADROTOR
         assert hb.custom_mode == 0                                        # STABILIZE
-        t0 = time.monotonic()
-        c.mav.param_request_list_send(1, 1)
-        got, count = {}, None
-        while time.monotonic() - t0 < 2.0 and (count is None or len(got) < count):
-            pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-            if pv is not None:
-                count = pv.param_count
-                assert pv.param_index not in got
-                got[pv.param_index] = pv
-        assert count is not None and set(got) == set(range(count))
+        got = fetch_param_list(c)           # the count matches, every index once, in under 2 s
         names = {p.param_id: p for p in got.values()}
         assert {"GUID_OPTIONS", "GUID_TIMEOUT", "ATC_ANGLE_BOOST", "ATC_RAT_RLL_P", "WPNAV_SPEED_UP"} <= set(names)
         assert names["SYSID_THISMAV"].param_value == 1.0 and names["SYSID_THISMAV"].param_type == m.MAV_PARAM_TYPE_INT16

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from sitl_helpers import Sitl, command, gvac, listen, mavutil, wait_msg
+from sitl_helpers import Sitl, command, fetch_param_list, gvac, listen, mavutil, wait_msg
 from sitl_plant.params import INT32, REAL32, int_to_wire, wire_to_int
 
 m = mavutil.mavlink
@@ -29,17 +29,7 @@ def test_a_ground_station_connect_sequence(tmp_path):
     with Sitl(tmp_path) as sitl:
         c = gcs(sitl)
         # the whole parameter list: the count matches, every index once, in under 2 s
-        t0 = time.monotonic()
-        c.mav.param_request_list_send(1, 1)
-        got = {}
-        count = None
-        while time.monotonic() - t0 < 2.0 and (count is None or len(got) < count):
-            pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-            if pv is not None:
-                count = pv.param_count
-                assert pv.param_index not in got
-                got[pv.param_index] = pv
-        assert count is not None and len(got) == count and set(got) == set(range(count))
+        got = fetch_param_list(c)           # the count matches, every index once, in under 2 s
         names = {pv.param_id: pv for pv in got.values()}
         assert {"COM_OF_LOSS_T", "COM_DISARM_LAND", "MC_ROLLRATE_P", "MC_ROLL_P", "MPC_Z_P"} <= set(names)
         assert names["MC_ROLLRATE_P"].param_type == REAL32
