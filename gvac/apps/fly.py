@@ -45,10 +45,6 @@ def free_port(kind=socket.SOCK_DGRAM) -> int:
         return s.getsockname()[1]
 
 
-def free_udp_port() -> int:
-    return free_port()
-
-
 def impairment_of(args):
     """The --impair spec (None without one); refused with --lockstep, where a delay would only
     stretch wall time (the plant waits for every setpoint)."""
@@ -78,7 +74,7 @@ def fly(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     port = (5762 if ap else 14540) if args.port is None else args.port
-    port = port or (free_port(socket.SOCK_STREAM) if ap else free_udp_port())
+    port = port or (free_port(socket.SOCK_STREAM if ap else socket.SOCK_DGRAM))
     proxy = None
     sitl_target = port
     if impairment is not None:

@@ -7,6 +7,7 @@ import time
 
 from mavlink_bridge.link import mavlink2 as mavlink, pin_peer, signed
 
+from ..law.registry import make_controller
 from . import ardupilot_link as ardu
 from .takeover import EXIT_REFUSED, decide
 
@@ -74,7 +75,6 @@ class StartSequence:
             raise OffboardError("ArduPilot vehicle found armed: take-over is built for PX4 only; land "
                                 "and disarm it first", code=EXIT_REFUSED)
         if self.opt.ardupilot_controller is not None:
-            from ..law.registry import make_controller
             self.ctrl = make_controller(self.opt.ardupilot_controller, self.model, self.opt.output)
             self.say("[offboard] ArduPilot: flying tuned-ardupilot (its lead inverts ArduCopter's "
                      "attitude controller; tuned-rates' inverts PX4's rate loop)")

@@ -71,12 +71,13 @@ def _ardupilot_loop(plant: Plant, settings):
     att = ArduAttitudeControl(holder, plant.vehicle)
     tmax = plant.vehicle.thrust_max_n
 
+    def f32(v: float) -> float:       # as SET_ATTITUDE_TARGET carries it: float32
+        return float(np.float32(v))
+
     def step(cmd, dt):
         x = plant.true_state()
         if plant.landed:
             att.follow(x.q_ned_frd)
-        # as SET_ATTITUDE_TARGET carries them: float32 (this loop amplifies a float32 rounding)
-        f32 = lambda v: float(np.float32(v))    # noqa: E731
         target = ArduTarget(cmd.time_s, None, tuple(f32(w) for w in cmd.rates_frd_radps),
                             f32(frames.normalize_thrust(cmd.thrust_n, tmax)), True)
         thrust, torque, _ = att.run(target, x.q_ned_frd, x.omega_frd_radps, x.v_ned_mps, dt, plant.landed)

@@ -89,6 +89,7 @@ class QuadrotorController:
         self._cos_min = math.cos(params.max_tilt_rad)
         self._ff = params.feedforward == "rigid_body"
         self._headroom = params.yaw_headroom == "reference"
+        self._lead = any(c.rate_lead_s for c in (params.roll, params.pitch, params.yaw))
         self._weight = min(model.mass_kg * model.gravity_mps2, model.thrust_max_n)
         tq = model.torque_max_nm
         self._range = (model.thrust_max_n - model.thrust_min_n, 2 * tq[0], 2 * tq[1], 2 * tq[2])
@@ -205,6 +206,9 @@ class QuadrotorController:
         is limited per body axis to the same channel's ``alpha_limit``."""
         chs = self.channels[1:]
         alpha = tuple(min(max(c.alpha, -c.p.alpha_limit), c.p.alpha_limit) for c in chs)
+        if not self._lead:                     # no lead (the torque presets): W⁻¹α alone
+            w = frames.euler_rates_to_body(roll, pitch, alpha)
+            return tuple(min(max(wi, -c.p.alpha_limit), c.p.alpha_limit) for wi, c in zip(w, chs))
         w, dw = frames.euler_motion_to_body((roll, pitch, 0.0), alpha, tuple(c.x_c_dot for c in chs))
         out = []
         for i, c in enumerate(chs):
