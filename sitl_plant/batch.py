@@ -23,9 +23,10 @@ from flight_common.environment import DisturbanceParams, NoiseParams
 from flight_common.vehicle import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, VehicleParams
 
 from .batch_env import BatchDisturbances, BatchSensors, plant_streams
-from .batch_jit import rk4_kernel
+from .batch_jit import mix_kernel, rk4_kernel
 
-JIT_ENV = "GVAC_BATCH_JIT"      # 0: the numpy RK4 step even where numba is installed
+JIT_ENV = "GVAC_BATCH_JIT"      # 0: the numpy RK4 step and mixer even where numba is installed
+_SIGNS = tuple(np.array(s, dtype=float) for s in (ROLL_SIGN, PITCH_SIGN, YAW_SIGN))
 
 if (ROLL_SIGN, PITCH_SIGN, YAW_SIGN) != ((-1.0, 1.0, 1.0, -1.0), (1.0, -1.0, 1.0, -1.0), (1.0, 1.0, -1.0, -1.0)):
     raise ImportError("sitl_plant.batch writes PX4 quad-x's rotor signs out in _wrench: port the new layout")
@@ -144,18 +145,37 @@ class BatchPlant:
     def command_wrench(self, thrust_n, torque_frd_nm, mask=None) -> None:
         """Collective thrust (N,) [N] and body torques (3, N) [N·m] through the mixer; with
         ``mask`` (N,) bool, only those vehicles take the new command."""
-        out, sat = mix(self.vp, thrust_n, torque_frd_nm[0], torque_frd_nm[1], torque_frd_nm[2])
+        self.command_rotors(*self.mix_rotors(thrust_n, torque_frd_nm), mask=mask)
+
+    def command_rotors(self, out, saturated, mask=None) -> None:
+        """Rotor thrusts (4, N) [N] as ``mix_rotors`` made them, and its saturated flags (N,)."""
         if mask is None:
-            self.motor_cmd, self.mixer_saturated = out, sat
+            self.motor_cmd, self.mixer_saturated = out, saturated
         else:
             self.motor_cmd = np.where(mask, out, self.motor_cmd)
-            self.mixer_saturated = np.where(mask, sat, self.mixer_saturated)
+            self.mixer_saturated = np.where(mask, saturated, self.mixer_saturated)
+
+    def mix_rotors(self, thrust_n, torque_frd_nm) -> tuple[np.ndarray, np.ndarray]:
+        """``mix``: rotor thrusts (4, N) [N] and saturated flags (N,) of a wrench command, not
+        applied (compiled by numba with the RK4 step: the same numbers)."""
+        if not self.jit:
+            return mix(self.vp, thrust_n, torque_frd_nm[0], torque_frd_nm[1], torque_frd_nm[2])
+        vp = self.vp
+        out, sat = np.empty((4, self.n)), np.empty(self.n, dtype=bool)
+        f = np.ascontiguousarray
+        mix_kernel(f(thrust_n, dtype=float), f(torque_frd_nm[0], dtype=float), f(torque_frd_nm[1], dtype=float),
+                   f(torque_frd_nm[2], dtype=float), vp.four_a, vp.four_kappa, vp.t_min, vp.t_max, *_SIGNS,
+                   out, sat)
+        return out, sat
+
+    def rotor_wrench(self, out) -> np.ndarray:
+        """The (4, N) thrust [N] and torques [N·m] that rotor thrusts (4, N) give."""
+        return np.stack(self._wrench(out))
 
     def mix(self, thrust_n, torque_frd_nm) -> np.ndarray:
         """``Plant.mix``: what the mixer makes of a wrench command, not applied: the (4, N)
         thrust [N] and torques [N·m] its rotor thrusts give (the wrench delivered)."""
-        out, _ = mix(self.vp, thrust_n, torque_frd_nm[0], torque_frd_nm[1], torque_frd_nm[2])
-        return np.stack(self._wrench(out))
+        return self.rotor_wrench(self.mix_rotors(thrust_n, torque_frd_nm)[0])
 
     # -- stepping --------------------------------------------------------------------
     def _wrench(self, t):

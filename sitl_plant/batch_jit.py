@@ -11,15 +11,17 @@ import numpy as np
 
 try:
     import numba
+    prange = numba.prange
 except ImportError:          # the numpy step is used
     numba = None
+    prange = range
 
 
 def _rk4_kernel(x, motors, cmd, h, fe, te, e_half, e_full, m_inv, g, jx, jy, jz, jzy, jxz, jyx,
                 a, kappa, ndl, dq, da, xn, fm):
     n = x.shape[1]
-    k = np.empty((4, 13))
-    for i in range(n):
+    for i in prange(n):
+        k = np.empty((4, 13))    # this vehicle's stage derivatives
         c0, c1, c2, c3 = cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i]
         m0, m1, m2, m3 = motors[0, i], motors[1, i], motors[2, i], motors[3, i]
         eh, ef = e_half[i], e_full[i]
@@ -79,4 +81,69 @@ def _rk4_kernel(x, motors, cmd, h, fe, te, e_half, e_full, m_inv, g, jx, jy, jz,
             xn[j, i] /= nq
 
 
-rk4_kernel = numba.njit(cache=True, error_model="numpy")(_rk4_kernel) if numba is not None else None
+def _nmax(a, b):
+    """np.maximum of two floats: NaN if either is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+def _nmin(a, b):
+    """np.minimum of two floats: NaN if either is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a <= b else b
+
+
+def _mix_kernel(thrust, tx, ty, tz, four_a, four_kappa, lo_v, hi_v, roll_sign, pitch_sign, yaw_sign,
+                out, saturated):
+    """``batch.mix`` per vehicle, in its order of operations (rotor thrusts into ``out``)."""
+    n = thrust.shape[0]
+    for i in prange(n):
+        lo, hi = lo_v[i], hi_v[i]
+        rx, ry, yz = tx[i] / four_a[i], ty[i] / four_a[i], tz[i] / four_kappa[i]
+        rp = np.empty(4)
+        for j in range(4):
+            rp[j] = rx * roll_sign[j] + ry * pitch_sign[j]
+        mx, mn = rp[0], rp[0]
+        for j in range(1, 4):
+            mx, mn = _nmax(mx, rp[j]), _nmin(mn, rp[j])
+        span = mx - mn
+        rng = hi - lo
+        over = span > rng
+        if over:
+            k = rng / span
+            for j in range(4):
+                rp[j] = rp[j] * k
+            mx, mn = rp[0], rp[0]
+            for j in range(1, 4):
+                mx, mn = _nmax(mx, rp[j]), _nmin(mn, rp[j])
+        sat = over
+        base = thrust[i] / 4.0
+        base_lo, base_hi = lo - mn, hi - mx
+        if base < base_lo:
+            base, sat = base_lo, True
+        elif base > base_hi:
+            base, sat = base_hi, True
+        k_yaw = 1.0
+        for j in range(4):
+            y = yz * yaw_sign[j]
+            t = base + rp[j]
+            if y > 0.0 and t + y > hi:
+                k_yaw = _nmin(k_yaw, (hi - t) / y)
+            elif y < 0.0 and t + y < lo:
+                k_yaw = _nmin(k_yaw, (lo - t) / y)
+        k_yaw = _nmax(k_yaw, 0.0)
+        if k_yaw < 1.0:
+            sat = True
+        for j in range(4):
+            out[j, i] = _nmin(_nmax(base + rp[j] + k_yaw * (yz * yaw_sign[j]), lo), hi)
+        saturated[i] = sat
+
+
+if numba is not None:
+    _nmax, _nmin = numba.njit(inline="always")(_nmax), numba.njit(inline="always")(_nmin)
+    rk4_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_rk4_kernel)
+    mix_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_mix_kernel)
+else:
+    rk4_kernel = mix_kernel = None

@@ -107,6 +107,30 @@ def test_batch_mixer_equals_the_scalar_mixer_in_every_saturation_case(vehicle):
     assert 0.1 < sat.mean() < 0.9          # both branches were taken
 
 
+def test_the_compiled_mixer_is_the_numpy_mixer_to_the_last_bit(vehicle):
+    """Every saturation branch (roll/pitch span scaled, collective shifted, yaw cut), NaN and
+    ±inf commands, on dispersed vehicles."""
+    pytest.importorskip("numba")
+    from sitl_plant.batch import BatchPlant
+    rng = np.random.default_rng(3)
+    n = 4000
+    vs = [dataclasses.replace(vehicle, motor_thrust_max_n=rng.uniform(6.0, 10.0), arm_length_m=rng.uniform(0.15, 0.4),
+                              yaw_moment_coeff_m=rng.uniform(0.01, 0.02))
+          for _ in range(n)]
+    thrust = rng.uniform(-5.0, 40.0, n)
+    tq = rng.uniform(-1.5, 1.5, (3, n)) * np.array([[1.0], [1.0], [0.1]])
+    thrust[:5], tq[0, 5:10], tq[2, 10:15] = np.nan, np.inf, -np.inf
+    jit, ref = BatchPlant(vs, jit=True), BatchPlant(vs, jit=False)
+    out_j, sat_j = jit.mix_rotors(thrust, tq)
+    with np.errstate(invalid="ignore"):            # inf·0 of the NaN and ±inf commands
+        out_n, sat_n = ref.mix_rotors(thrust, tq)
+    np.testing.assert_array_equal(out_j, out_n)
+    np.testing.assert_array_equal(sat_j, sat_n)
+    assert np.isnan(out_n[:, :5]).all() and 0.1 < sat_n.mean() < 0.9
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(jit.mix(thrust, tq), ref.mix(thrust, tq))
+
+
 def test_latency_steps_follow_the_scalar_queue():
     assert [latency_steps(x, 0.001) for x in (0.0, 0.0004, 0.0006, 0.004, 0.01)] == [0, 0, 1, 4, 10]
 
@@ -141,3 +165,24 @@ def test_the_compiled_rk4_step_is_the_numpy_step_to_the_last_bit(vehicle):
     assert np.array_equal(plants[0].x, plants[1].x) and np.array_equal(plants[0].motors, plants[1].motors)
     assert np.array_equal(plants[0].landed, plants[1].landed)
     assert highest < -1.0 and plants[0].landed.any()     # they flew, and some came down
+
+
+def test_the_compiled_fuzzy_norm_is_the_numpy_norm_to_a_few_ulps():
+    """``BatchFuzzy.norm2`` compiled (libm's exp) against numpy's, on rules of different
+    counts (padded with +inf), widths, states far off every centre and NaN."""
+    pytest.importorskip("numba")
+    from gvac.law.batch import BatchFuzzy
+    from gvac.law.params import FuzzyParams
+    rng = np.random.default_rng(6)
+    n = 3000
+    grid = [[FuzzyParams(centers=tuple(np.sort(rng.uniform(-2, 2, rng.integers(1, 7)))), width=rng.uniform(0.2, 2.0))
+             for _ in range(n)] for _ in range(4)]
+    x1, x2 = rng.normal(0.0, 1.0, (4, n)) * 3.0, rng.normal(0.0, 1.0, (4, n))
+    x1[0, :3], x2[1, 3:6], x1[2, 6:9] = np.nan, 1e6, -1e200
+    a = BatchFuzzy(grid, jit=True).norm2(x1, x2)
+    b = BatchFuzzy(grid, jit=False).norm2(x1, x2)
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    ok = ~np.isnan(b)
+    assert np.isnan(b[0, :3]).all() and ok.sum() > 0.99 * b.size
+    np.testing.assert_allclose(a[ok], b[ok], rtol=2e-15, atol=0.0)     # exp: an ulp, then Σ and ÷
+    assert ((b[ok] >= 1.0 / 6.0 - 1e-12) & (b[ok] <= 1.0)).all()     # Σs²/(Σs)² of ≤ 6 rules

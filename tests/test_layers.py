@@ -54,11 +54,11 @@ def project_modules() -> dict[str, set[str]]:
 ALLOWED = {     # besides the standard library and the layer itself (the README's table)
     "flight_common": set(),
     "impair": set(),
-    "law": {"flight_common", "numpy"},
+    "law": {"flight_common", "numpy", "numba"},    # numba: batch_jit (the batch law's fuzzy norm), optional
     "mavlink_bridge": {"flight_common", "pymavlink"},
     "sitl_plant": {"flight_common", "mavlink_bridge", "numpy", "numba"},   # numba: batch_jit, optional
     "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "impair", "numpy", "yaml", "matplotlib",
-             "tqdm", "dask", "pyarrow"},    # dask and pyarrow: gvac campaign only (the `campaign` extra)
+             "tqdm", "dask", "pyarrow", "numba"},    # dask, pyarrow, numba: gvac campaign only (the `campaign` extra)
 }
 
 

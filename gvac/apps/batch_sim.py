@@ -4,8 +4,8 @@ Each flight has its own vehicle, controller parameters, disturbances, noise, see
 and latency (a ``Flight``); the batch shares the reference, the duration and the physics and
 control rates. Step order at each physics step k (t = k·dt), as ``sim.simulate``: on a
 control sample the sensors measure, the controllers compute from that sample and the
-reference at t, the command is queued for t + latency; commands due by t go to the mixer;
-the plant steps. Per-flight figures are accumulated on the fly (no log is kept, except for
+reference at t, the command is mixed (a pure function of it) and queued for t + latency;
+rotor commands due by t go to the motors; the plant steps. Per-flight figures are accumulated on the fly (no log is kept, except for
 the flights named in ``record``, whose log has ``metrics.LOG_COLUMNS``).
 """
 from __future__ import annotations
@@ -177,7 +177,7 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
     delay = np.array([latency_steps(f.scenario.latency_s, dt) for f in flights])
     same_delay = bool((delay == delay[0]).all())
     depth = int(delay.max()) // ratio + 2
-    queue = np.zeros((depth, 4, n))
+    queue = np.zeros((depth, 5, n))          # rotor thrusts (4) and the saturated flag
     cols = np.arange(n)
     acc = _Accumulator(flights, plant, scen)
     record = list(record)
@@ -194,10 +194,11 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
                 parts = [g.update(plant.t, t, p, v, q, w, ref, scen.reference, bool(record), delivered)
                          for g in groups]
                 cmd, st = _merge(groups, parts, n)
-                delivered = plant.mix(cmd.thrust_n, cmd.torque_frd_nm)   # sim.py: Plant.mix
-                j = k // ratio
-                queue[j % depth, 0] = cmd.thrust_n
-                queue[j % depth, 1:] = cmd.torque_frd_nm
+                rotors, sat = plant.mix_rotors(cmd.thrust_n, cmd.torque_frd_nm)
+                delivered = plant.rotor_wrench(rotors)           # sim.py: Plant.mix
+                j = k // ratio                  # queued as mixed: mixing is a pure function
+                queue[j % depth, :4] = rotors
+                queue[j % depth, 4] = sat
                 errs = acc.observe(t, ref, plant, st)
                 for i in record:
                     logs[i].append(_log_row(i, t, ref, errs, cmd, st))
@@ -205,13 +206,13 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
                 kd = k - int(delay[0])
                 if kd >= 0 and kd % ratio == 0:
                     c = queue[(kd // ratio) % depth]
-                    plant.command_wrench(c[0], c[1:])
+                    plant.command_rotors(c[:4].copy(), c[4] != 0.0)
             else:
                 kd = k - delay
                 due = (kd >= 0) & (kd % ratio == 0)
                 if due.any():
                     c = queue[(np.maximum(kd, 0) // ratio) % depth, :, cols].T
-                    plant.command_wrench(c[0], c[1:], mask=due)
+                    plant.command_rotors(c[:4], c[4] != 0.0, mask=due)
             plant.step()
     wall = time.perf_counter() - wall0
     return BatchResult(acc.result(), {i: np.asarray(r, dtype=float) for i, r in logs.items()}, wall,

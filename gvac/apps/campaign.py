@@ -42,10 +42,22 @@ def code_version() -> str:
     return h.hexdigest()
 
 
+def _one_core() -> None:
+    """A task flies on its worker's one thread: the batch engine's compiled kernels (numba's
+    parallel loops over the vehicles) are held to it too, so that N workers use N cores, not
+    N × cores (the numbers do not depend on it: the vehicles of a loop share nothing)."""
+    try:
+        import numba
+    except ImportError:
+        return
+    numba.set_num_threads(1)
+
+
 def run_chunk(camp: Campaign, chunk: tuple[str, int, int]) -> dict:
     """One Dask task: fly the chunk's draws for its controller; the rows as columns."""
     label, a, b = chunk
     flights, rows = chunk_flights(camp, label, a, b)
+    _one_core()
     t0 = time.perf_counter()
     res = simulate_batch(flights)
     wall = time.perf_counter() - t0

@@ -22,6 +22,7 @@ import numpy as np
 
 from .controller import Reference
 from .filter import CommandFilter
+from .batch_jit import jit_default, norm2_kernel
 from .batch_rates import rate_setpoint
 from .params import GAIN_TYPES, ControllerParams, GainParams, VehicleModel
 from .stepclock import StepClock
@@ -103,14 +104,20 @@ class BatchGain:
 class BatchFuzzy:
     """``FuzzyBasis.norm2`` on (4, N): rules padded with centres at +∞, which add exactly 0."""
 
-    def __init__(self, grid, exact: bool = False):
+    def __init__(self, grid, exact: bool = False, jit: bool = False):
         self.exact = exact
         c_max = max(len(f.centers) for row in grid for f in row)
         self.centers = [np.array([[f.centers[i] if i < len(f.centers) else math.inf for f in row]
                                   for row in grid]) for i in range(c_max)]
         self.inv_w2 = np.array([[1.0 / (f.width * f.width) for f in row] for row in grid])
+        self.jit = jit and not exact
+        self.center_stack = np.ascontiguousarray(np.array(self.centers)) if self.jit else None
 
     def norm2(self, x1, x2):
+        if self.jit:
+            out = np.empty(x1.shape)
+            norm2_kernel(np.ascontiguousarray(x1), np.ascontiguousarray(x2), self.center_stack, self.inv_w2, out)
+            return out
         if self.exact:       # Python's d ** 2 is libm's pow(d, 2.0), not always d·d
             e = [(np.float_power(x1 - c, 2.0) + np.float_power(x2 - c, 2.0)) * self.inv_w2
                  for c in self.centers]
@@ -165,10 +172,11 @@ class BatchGvac:
     ``exact``: every power as libm's ``pow`` (as the scalar code's ``**``), not d·d; about
     10 % slower. With numpy's transcendental functions on libm too (NPY_DISABLE_CPU_FEATURES,
     tests/test_batch.py), vehicle i is then the scalar flight to the last bit; without, they
-    agree to ~1e-12 except where a chattering loop amplifies single ulps."""
+    agree to ~1e-12 except where a chattering loop amplifies single ulps. ``jit``: the fuzzy
+    norm compiled (``batch_jit``; None: ``jit_default()``); never in exact mode."""
 
     def __init__(self, params: Sequence[ControllerParams], models: Sequence[VehicleModel],
-                 exact: bool = False):
+                 exact: bool = False, jit: bool | None = None):
         params, models = list(params), list(models)
         if len(params) != len(models):
             raise ValueError("one VehicleModel per controller")
@@ -182,7 +190,8 @@ class BatchGvac:
         self.g_zeta1 = BatchGain([[c.gain_zeta1 for c in row] for row in chans], exact)
         self.g_v2 = BatchGain([[c.gain_v2 for c in row] for row in chans], exact)
         self.g_zeta2 = BatchGain([[c.gain_zeta2 for c in row] for row in chans], exact)
-        self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans], exact)
+        jit = jit_default() if jit is None else jit
+        self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans], exact, jit)
 
         def f(name):
             return np.array([[getattr(c, name) for c in row] for row in chans], dtype=float)
@@ -324,10 +333,10 @@ class BatchGvac:
         if delivered is not None:
             cut = np.abs(delivered - u_sat) > CUT_TOLERANCE * self.range
             applied = np.where(cut, delivered, u_sat)
-        with np.errstate(all="ignore"):
-            own = self._excess(u, u_sat)
-            own = np.where((u != u_sat).any(axis=0), own, 0.0)
-            full = np.where(cut.any(axis=0), self._excess(u, applied), own)
+        with np.errstate(all="ignore"):        # each _excess only where some vehicle needs it
+            clipped, any_cut = (u != u_sat).any(axis=0), cut.any(axis=0)
+            own = np.where(clipped, self._excess(u, u_sat), 0.0) if clipped.any() else np.zeros_like(u)
+            full = np.where(any_cut, self._excess(u, applied), own) if any_cut.any() else own
         x = np.where(self.cut_compensate, full, own)
         freeze = np.where(self.cut_compensate, full != 0.0, (own != 0.0) | (self.cut_freeze & (full != own)))
         self._channel_advance(dt, x, freeze)
