@@ -11,7 +11,7 @@
    the scalar engine: key "gust"). Written to FILE as {"scalar_steps_per_s": …,
    "batch_steps_per_s": {"1": …, …}, "gust": {…}, "cpu": …}.
 2. ``--dask``: one campaign (64 draws of 20 s `gust`, 16 chunks) on a LocalCluster with 1
-   worker and then with 2: wall times and their ratio.
+   worker and with 2, in the order 1, 2, 2, 1: the best wall time of each and their ratio.
 3. ``--campaign FILE``: the wall time of that whole campaign (e.g. config/campaign/article.yaml,
    10 002 runs of 30 s `gust`), report included, into a temporary folder.
 """
@@ -32,7 +32,10 @@ from gvac.apps.batch_sim import Flight, simulate_batch
 from gvac.apps.sim import simulate
 
 SIZES = (1, 100, 1000, 10000)
-SIM_S = {1: 4.0, 100: 2.0, 1000: 1.0, 10000: 0.3}     # simulated seconds per measurement
+# simulated seconds per measurement: at least 1 s, so that the interval is mostly flight, as the
+# scalar engine's 10 s are (until lift-off every physics step runs the ground branch for the
+# whole batch: measured 3.42 M vehicle-steps/s over 0.3 s against 4.00 M over 1 s at N = 10 000)
+SIM_S = {1: 4.0, 100: 4.0, 1000: 2.0, 10000: 1.0}
 
 
 def scalar_rate(scenario: str, repeats: int) -> float:
@@ -70,14 +73,16 @@ dispersions:
 
 def dask_ratio() -> dict:
     from gvac.apps.campaign import run_campaign
-    out = {}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "dask.yaml"
         path.write_text(DASK_CAMPAIGN)
-        for w in (1, 2):
+        runs: dict = {"1": [], "2": []}
+        for k, w in enumerate((1, 2, 2, 1)):     # both orders: the first run's costs fall on each
             t0 = time.perf_counter()
-            run_campaign(path, Path(tmp) / f"w{w}", workers=w, progress=False, report=False)
-            out[str(w)] = time.perf_counter() - t0
+            run_campaign(path, Path(tmp) / f"r{k}", workers=w, progress=False, report=False)
+            runs[str(w)].append(time.perf_counter() - t0)
+    out = {w: min(r) for w, r in runs.items()}
+    out["runs"] = runs
     out["ratio_1_over_2"] = out["1"] / out["2"]
     return out
 

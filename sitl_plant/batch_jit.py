@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from flight_common.fminmax import nan_max, nan_min
+
+_nmax, _nmin = nan_max, nan_min      # compiled (inlined) below where numba is installed
+
 try:
     import numba
     prange = numba.prange
@@ -81,20 +85,6 @@ def _rk4_kernel(x, motors, cmd, h, fe, te, e_half, e_full, m_inv, g, jx, jy, jz,
             xn[j, i] /= nq
 
 
-def _nmax(a, b):
-    """np.maximum of two floats: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a >= b else b
-
-
-def _nmin(a, b):
-    """np.minimum of two floats: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a <= b else b
-
-
 def _mix_kernel(thrust, tx, ty, tz, four_a, four_kappa, lo_v, hi_v, roll_sign, pitch_sign, yaw_sign,
                 out, saturated):
     """``batch.mix`` per vehicle, in its order of operations (rotor thrusts into ``out``)."""
@@ -142,7 +132,7 @@ def _mix_kernel(thrust, tx, ty, tz, four_a, four_kappa, lo_v, hi_v, roll_sign, p
 
 
 if numba is not None:
-    _nmax, _nmin = numba.njit(inline="always")(_nmax), numba.njit(inline="always")(_nmin)
+    _nmax, _nmin = numba.njit(inline="always")(nan_max), numba.njit(inline="always")(nan_min)
     rk4_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_rk4_kernel)
     mix_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_mix_kernel)
 else:

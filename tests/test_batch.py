@@ -171,7 +171,7 @@ def test_the_compiled_fuzzy_norm_is_the_numpy_norm_to_a_few_ulps():
     """``BatchFuzzy.norm2`` compiled (libm's exp) against numpy's, on rules of different
     counts (padded with +inf), widths, states far off every centre and NaN."""
     pytest.importorskip("numba")
-    from gvac.law.batch import BatchFuzzy
+    from gvac.law.batch_gains import BatchFuzzy
     from gvac.law.params import FuzzyParams
     rng = np.random.default_rng(6)
     n = 3000
@@ -186,3 +186,44 @@ def test_the_compiled_fuzzy_norm_is_the_numpy_norm_to_a_few_ulps():
     assert np.isnan(b[0, :3]).all() and ok.sum() > 0.99 * b.size
     np.testing.assert_allclose(a[ok], b[ok], rtol=2e-15, atol=0.0)     # exp: an ulp, then Σ and ÷
     assert ((b[ok] >= 1.0 / 6.0 - 1e-12) & (b[ok] <= 1.0)).all()     # Σs²/(Σs)² of ≤ 6 rules
+
+
+def test_the_compiled_step_integration_is_the_numpy_one_to_the_last_bit(vehicle):
+    """``BatchGvac`` with its integration compiled (``batch_jit.advance_kernel``) against the
+    numpy one, the fuzzy norm numpy in both: dispersed gains, filters, limits and
+    compensation, states far off, cuts by the vehicle (freeze and compensate); every state
+    after every step equal, bit for bit."""
+    pytest.importorskip("numba")
+    from gvac.law.batch import BatchGvac
+    from gvac.law.params import vehicle_model
+    from gvac.apps.scenario import reference_at
+    rng = np.random.default_rng(8)
+    n = 300
+    base = [config.load("controller", c) for c in ("tuned", "tuned-ff", "static", "gvac-IV")]
+    params = []
+    for i in range(n):
+        p = base[i % 4]
+        ch = {f: dataclasses.replace(getattr(p, f), omega_n=float(rng.choice([60.0, 100.0, 150.0])),
+                                     l1=rng.uniform(0.2, 3.0), alpha_limit=rng.uniform(0.5, 4.0),
+                                     theta_max=rng.uniform(0.01, 1.0), saturation_compensation=bool(i % 3))
+              for f in ("altitude", "roll", "pitch", "yaw")}
+        params.append(dataclasses.replace(p, **ch))
+    models = [vehicle_model(vehicle)] * n
+    laws = [BatchGvac(params, models, jit=True), BatchGvac(params, models, jit=False)]
+    laws[0].fuzzy.jit = False
+    ref = config.load("scenario", "paper").reference
+    for k in range(60):
+        t = 0.004 * k
+        p = rng.normal(0.0, 0.3, (3, n))
+        v, w = rng.normal(0.0, 0.5, (3, n)), rng.normal(0.0, 2.0, (3, n))
+        q = rng.normal(0.0, 0.3, (4, n))
+        q[0] += 1.0
+        q /= np.linalg.norm(q, axis=0)
+        delivered = None
+        if k % 2:
+            delivered = laws[1]._held[1] * rng.choice([1.0, 0.5], (4, n), p=[0.7, 0.3])
+        outs = [law.update(t, p, v, q, w, reference_at(ref, t), delivered=delivered) for law in laws]
+        for name in ("q1", "q2", "zeta1", "zeta2", "theta_hat", "eps_hat"):
+            np.testing.assert_array_equal(getattr(laws[0], name), getattr(laws[1], name), err_msg=f"{name}, step {k}")
+        np.testing.assert_array_equal(outs[0][0].torque_frd_nm, outs[1][0].torque_frd_nm)
+    assert (laws[1].theta_hat == laws[1].theta_max).any() and outs[1][1].cut.any()    # limits and cuts were hit

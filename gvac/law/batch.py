@@ -7,8 +7,8 @@ the ``vehicle_cut`` modes), then ν of the four channels (``_command``), u = (ν
 
 Channel states are (4, N) arrays: row 0 altitude, 1 roll, 2 pitch, 3 yaw; each vehicle has
 its own ``ControllerParams`` and ``VehicleModel``. Every formula is the scalar one, in the
-same order of operations (``Channel.update``, ``FunctionGain``, ``FuzzyBasis.norm2``,
-``CommandFilter.step``), so vehicle i gives the scalar controller's numbers; the step
+same order of operations (``Channel.update``, ``CommandFilter.step``; ``FunctionGain`` and
+``FuzzyBasis.norm2`` in batch_gains.py), so vehicle i gives the scalar controller's numbers; the step
 clock and the command filter's transition matrices are the scalar objects themselves
 (every vehicle of a batch shares the state stamps). A change to the scalar law is ported
 here the same way; tests/test_batch.py compares the two on whole flights.
@@ -22,14 +22,19 @@ import numpy as np
 
 from .controller import Reference
 from .filter import CommandFilter
-from .batch_jit import jit_default, norm2_kernel
+from .batch_gains import BatchFuzzy, BatchGain, compact, smooth_sign
+from .batch_jit import advance_kernel, jit_default
 from .batch_rates import rate_setpoint
-from .params import GAIN_TYPES, ControllerParams, GainParams, VehicleModel
+from .params import ControllerParams, VehicleModel
 from .stepclock import StepClock
 
 CHANNEL_FIELDS = ("altitude", "roll", "pitch", "yaw")
 CUT_TOLERANCE = 1e-5          # controller.CUT_TOLERANCE
 TWO_PI = 2.0 * math.pi
+PARAM_ARRAYS = ("l1", "l2", "c", "r", "neg_l1", "neg_l2", "theta_max", "eps_max", "omega", "alpha_limit",
+                "sat_comp", "wrap", "delta0", "delta_min", "cos_min", "mass", "inv_j", "k", "u_min", "u_max",
+                "headroom", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
+                "cut_freeze", "lead", "corner", "corner2")      # per-vehicle constants (compacted)
 
 
 def wrap_pi(a: np.ndarray) -> np.ndarray:
@@ -47,97 +52,6 @@ def quat_to_euler(q):
     pitch = np.arcsin(s)
     yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
-
-
-class BatchGain:
-    """``FunctionGain`` for a (4, N) grid of GainParams: G(ρ) = min(k0 + p1·B(|ρ|)^p2, gmax)."""
-
-    def __init__(self, grid: list[list[GainParams]], exact: bool = False):
-        self.exact = exact
-
-        def f(name):
-            return np.array([[getattr(g, name) for g in row] for row in grid], dtype=float)
-        self.k0, self.p1, self.p2, self.gmax = f("k0"), f("p1"), f("p2"), f("gmax")
-        self.lam, self.Pi = f("lam"), f("Pi")
-        self.log_lam = np.vectorize(math.log)(self.lam)
-        self.type = np.array([[GAIN_TYPES.index(g.type) for g in row] for row in grid])
-        self.static = self.p1 == 0.0
-        self.static_value = np.minimum(self.k0, self.gmax)
-        self.all_static = bool(self.static.all())
-        self.types = sorted(set(self.type[~self.static].ravel().tolist()))
-        p2 = self.p2[~self.static]
-        self.p2_scalar = float(p2[0]) if p2.size and (p2 == p2[0]).all() else None
-
-    def _base(self, kind: int, a: np.ndarray) -> np.ndarray:
-        if kind == 0:
-            return a
-        if kind == 1:
-            return np.tanh(a)
-        if kind == 2:
-            e = a * self.log_lam
-            return np.where(e > 700.0, math.inf, np.expm1(np.minimum(e, 700.0)))
-        if kind == 3:
-            return np.log1p(a) / self.log_lam
-        if kind == 4:
-            return 1.0 / (1.0 + self.lam ** (-a)) - 0.5
-        return a / (self.Pi * (self.Pi + a))
-
-    def __call__(self, rho: np.ndarray) -> np.ndarray:
-        if self.all_static:
-            return self.static_value
-        a = np.abs(rho)
-        if len(self.types) == 1:
-            b = self._base(self.types[0], a)
-        else:
-            b = np.zeros_like(a)
-            for kind in self.types:
-                b = np.where(self.type == kind, self._base(kind, a), b)
-        if self.exact:
-            bp = np.float_power(b, self.p2)        # libm's pow, as Python's b ** p2
-        else:
-            bp = b ** self.p2_scalar if self.p2_scalar is not None else b ** self.p2
-        g = self.k0 + self.p1 * bp
-        g = np.where(g < self.gmax, g, self.gmax)
-        return np.where(self.static, self.static_value, g) if self.static.any() else g
-
-
-class BatchFuzzy:
-    """``FuzzyBasis.norm2`` on (4, N): rules padded with centres at +∞, which add exactly 0."""
-
-    def __init__(self, grid, exact: bool = False, jit: bool = False):
-        self.exact = exact
-        c_max = max(len(f.centers) for row in grid for f in row)
-        self.centers = [np.array([[f.centers[i] if i < len(f.centers) else math.inf for f in row]
-                                  for row in grid]) for i in range(c_max)]
-        self.inv_w2 = np.array([[1.0 / (f.width * f.width) for f in row] for row in grid])
-        self.jit = jit and not exact
-        self.center_stack = np.ascontiguousarray(np.array(self.centers)) if self.jit else None
-
-    def norm2(self, x1, x2):
-        if self.jit:
-            out = np.empty(x1.shape)
-            norm2_kernel(np.ascontiguousarray(x1), np.ascontiguousarray(x2), self.center_stack, self.inv_w2, out)
-            return out
-        if self.exact:       # Python's d ** 2 is libm's pow(d, 2.0), not always d·d
-            e = [(np.float_power(x1 - c, 2.0) + np.float_power(x2 - c, 2.0)) * self.inv_w2
-                 for c in self.centers]
-        else:
-            e = [((x1 - c) ** 2 + (x2 - c) ** 2) * self.inv_w2 for c in self.centers]
-        m = e[0]
-        for ei in e[1:]:
-            m = np.minimum(m, ei)
-        s = [np.exp(m - ei) for ei in e]
-        tot = s[0]
-        sq = s[0] * s[0]
-        for si in s[1:]:
-            tot = tot + si
-            sq = sq + si * si
-        return sq / (tot * tot)
-
-
-def smooth_sign(a, delta):
-    d = np.sqrt(a * a + delta * delta)
-    return np.where(d > 0.0, a / np.where(d > 0.0, d, 1.0), 0.0)
 
 
 class BatchStatus(NamedTuple):
@@ -173,7 +87,8 @@ class BatchGvac:
     10 % slower. With numpy's transcendental functions on libm too (NPY_DISABLE_CPU_FEATURES,
     tests/test_batch.py), vehicle i is then the scalar flight to the last bit; without, they
     agree to ~1e-12 except where a chattering loop amplifies single ulps. ``jit``: the fuzzy
-    norm compiled (``batch_jit``; None: ``jit_default()``); never in exact mode."""
+    norm (never in exact mode) and the step's integration compiled (``batch_jit``; None:
+    ``jit_default()``)."""
 
     def __init__(self, params: Sequence[ControllerParams], models: Sequence[VehicleModel],
                  exact: bool = False, jit: bool | None = None):
@@ -190,8 +105,8 @@ class BatchGvac:
         self.g_zeta1 = BatchGain([[c.gain_zeta1 for c in row] for row in chans], exact)
         self.g_v2 = BatchGain([[c.gain_v2 for c in row] for row in chans], exact)
         self.g_zeta2 = BatchGain([[c.gain_zeta2 for c in row] for row in chans], exact)
-        jit = jit_default() if jit is None else jit
-        self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans], exact, jit)
+        self.jit = jit_default() if jit is None else jit
+        self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans], exact, self.jit)
 
         def f(name):
             return np.array([[getattr(c, name) for c in row] for row in chans], dtype=float)
@@ -233,6 +148,8 @@ class BatchGvac:
         self.cut_compensate, self.cut_freeze = cuts == "compensate", cuts == "freeze"
         self.lead = f("rate_lead_s")
         self.corner, self.corner2 = f("rate_lead_corner_radps"), f("rate_lead_corner2_radps")
+        for name in PARAM_ARRAYS:
+            setattr(self, name, compact(getattr(self, name)))
         self.reset()
 
     def reset(self) -> None:
@@ -249,7 +166,7 @@ class BatchGvac:
         m = self._mats.get(key)
         if m is None:
             per = {k: f._matrices(dt) for k, f in self._filters.items()}
-            m = tuple(np.array([[per[(f.omega, f.eta)][i] for f in row] for row in self._filter_of])
+            m = tuple(compact(np.array([[per[(f.omega, f.eta)][i] for f in row] for row in self._filter_of]))
                       for i in range(6))
             if len(self._mats) > 64:
                 self._mats.clear()
@@ -370,6 +287,14 @@ class BatchGvac:
         """``Channel.advance`` of the four channels (torque path: every second step applied)."""
         (_, _, _, v2, zeta1, zeta2, s_z1, s_z2, alpha, x_c, _, _, th_term, eps_term, delta) = self._step
         lim = self.alpha_limit
+        if self.jit:                      # batch_jit.advance_kernel: this code, compiled
+            out = np.empty((6,) + v2.shape)
+            advance_kernel(dt, v2, zeta1, zeta2, s_z1, s_z2, alpha, x_c, th_term, eps_term, delta, lim,
+                           *self._matrices(dt), self.q1, self.q2, self.neg_l1, self.neg_l2, self.sat_comp,
+                           excess, self.c, self.r, self.theta_hat, self.eps_hat, self.theta_max,
+                           self.eps_max, np.ascontiguousarray(freeze), out)
+            self.q1, self.q2, self.zeta1, self.zeta2, self.theta_hat, self.eps_hat = out
+            return
         a = np.where(alpha > lim, lim, np.where(alpha < -lim, -lim, alpha))
         f00, f01, g0, f10, f11, g1 = self._matrices(dt)
         q1, q2 = self.q1, self.q2

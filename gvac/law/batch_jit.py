@@ -1,5 +1,11 @@
-"""The fuzzy basis norm ‖S(X)‖² of ``BatchFuzzy`` compiled with numba, when numba is installed
-(optional, as ``sitl_plant.batch_jit``): the scalar ``FuzzyBasis.norm2`` per channel and vehicle,
+"""Two pieces of the batch law compiled with numba, when numba is installed (optional, as
+``sitl_plant.batch_jit``), each a parallel loop over the vehicles.
+
+``advance_kernel``: ``BatchGvac._channel_advance`` (the command filter's ZOH step, ζ1, ζ2, Θ̂
+and ε̂ by forward Euler, projected, frozen), in its order of operations, without fast-math:
+only +, −, ×, comparisons, so the numpy path's numbers to the last bit (tests/test_batch.py).
+
+``norm2_kernel``: the fuzzy basis norm ‖S(X)‖² of ``BatchFuzzy``, the scalar ``FuzzyBasis.norm2`` per channel and vehicle,
 with ``math.exp`` (libm's, as the scalar code) instead of numpy's vectorized exp, and d·d for
 d² (numpy's non-exact path does the same). numpy's exp and libm's differ by an ulp now and
 then, so this agrees with the numpy path to a few ulps (tests/test_batch.py), and with the
@@ -10,6 +16,10 @@ from __future__ import annotations
 
 import math
 import os
+
+from flight_common.fminmax import nan_max, nan_min
+
+_nmax, _nmin = nan_max, nan_min      # compiled (inlined) below where numba is installed
 
 try:
     import numba
@@ -43,8 +53,40 @@ def _norm2_kernel(x1, x2, centers, inv_w2, out):
             out[r, i] = sq / (tot * tot)
 
 
-norm2_kernel = (numba.njit(cache=True, parallel=True, error_model="numpy")(_norm2_kernel)
-                if numba is not None else None)
+def _advance_kernel(dt, v2, zeta1, zeta2, s_z1, s_z2, alpha, x_c, th_term, eps_term, delta, lim,
+                    f00, f01, g0, f10, f11, g1, q1, q2, neg_l1, neg_l2, sat_comp, excess, c, r,
+                    theta_hat, eps_hat, theta_max, eps_max, freeze, out):
+    """(4, N) arrays (δ (N,)); ``out`` (6, 4, N): q1, q2, ζ1, ζ2, Θ̂, ε̂ after the step."""
+    rows, n = v2.shape
+    for i in prange(n):
+        d = delta[i]
+        for k in range(rows):
+            al, lm = alpha[k, i], lim[k, i]
+            a = lm if al > lm else (-lm if al < -lm else al)
+            p1, p2 = q1[k, i], q2[k, i]
+            out[0, k, i] = f00[k, i] * p1 + f01[k, i] * p2 + g0[k, i] * a
+            out[1, k, i] = f10[k, i] * p1 + f11[k, i] * p2 + g1[k, i] * a
+            z1, z2 = zeta1[k, i], zeta2[k, i]
+            out[2, k, i] = z1 + dt * (neg_l1[k, i] * s_z1[k, i] + z2 + (x_c[k, i] - al))
+            ex = excess[k, i]
+            st = ex if sat_comp[k, i] and math.isfinite(ex) else 0.0
+            out[3, k, i] = z2 + dt * (neg_l2[k, i] * s_z2[k, i] - z1 + st)
+            th0, ep0 = theta_hat[k, i], eps_hat[k, i]
+            if freeze[k, i]:
+                out[4, k, i], out[5, k, i] = th0, ep0
+            else:
+                th = th0 + dt * c[k, i] * (v2[k, i] * th_term[k, i] - th0 * d)
+                ep = ep0 + dt * r[k, i] * (v2[k, i] * eps_term[k, i] - ep0 * d)
+                out[4, k, i] = _nmin(_nmax(th, 0.0), theta_max[k, i])
+                out[5, k, i] = _nmin(_nmax(ep, 0.0), eps_max[k, i])
+
+
+if numba is not None:
+    _nmax, _nmin = numba.njit(inline="always")(nan_max), numba.njit(inline="always")(nan_min)
+    norm2_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_norm2_kernel)
+    advance_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_advance_kernel)
+else:
+    norm2_kernel = advance_kernel = None
 
 
 def jit_default() -> bool:
