@@ -8,9 +8,9 @@ the ``vehicle_cut`` modes), then ν of the four channels (``_command``), u = (ν
 Channel states are (4, N) arrays: row 0 altitude, 1 roll, 2 pitch, 3 yaw; each vehicle has
 its own ``ControllerParams`` and ``VehicleModel``. Every formula is the scalar one, in the
 same order of operations (``Channel.update``, ``CommandFilter.step``; ``FunctionGain`` and
-``FuzzyBasis.norm2`` in batch_gains.py), so vehicle i gives the scalar controller's numbers; the step
-clock and the command filter's transition matrices are the scalar objects themselves
-(every vehicle of a batch shares the state stamps). A change to the scalar law is ported
+``FuzzyBasis.norm2`` in batch_gains.py), so vehicle i gives the scalar controller's numbers;
+the step clock and the command filter's transition matrices are the scalar objects
+themselves (every vehicle of a batch shares the state stamps). A change to the scalar law is ported
 here the same way; tests/test_batch.py compares the two on whole flights.
 """
 from __future__ import annotations
