@@ -2,6 +2,7 @@
 mixer the yaw torque the reference needs (`yaw_headroom: reference`, law.md); checked against
 the SITL's own mixer (not the law's arithmetic), and on `aggressive`, where it matters."""
 import dataclasses
+import math
 
 import pytest
 
@@ -53,3 +54,35 @@ def test_yaw_headroom_wins_yaw_on_aggressive_and_changes_nothing_where_thrust_is
         else:
             for c in ("z", "roll", "pitch", "yaw"):
                 assert on[c]["rmse_after_settle"] == pytest.approx(was[c]["rmse_after_settle"], rel=1e-2), (name, c)
+
+
+@pytest.mark.parametrize("tilt, yaw_error", [(0.0, 0.001), (0.5, 0.3), (0.9, 0.3)])
+def test_command_headroom_leaves_the_mixer_the_yaw_commanded_above_the_hover_thrust_of_the_tilt(vehicle, tilt,
+                                                                                                  yaw_error):
+    """`yaw_headroom: command` (tuned-ff), the altitude 2 m low (its thrust wants the maximum)
+    and a yaw error: level and a small error, the mixer delivers the whole yaw torque the law
+    commands at the thrust it commands (checked with the SITL's mixer); tilted by φ = θ = tilt
+    and a yaw torque at its limit (its headroom, 16 N, would take the thrust below the weight),
+    the thrust is W/(cos φ cos θ) (or the maximum): the thrust that holds the altitude."""
+    from flight_common.frames import euler_to_quat
+    from flight_common.types import VehicleState
+    from gvac.law.controller import QuadrotorController, Reference
+    params = config.load("controller", "tuned-ff")
+    assert params.yaw_headroom == "command"
+    m = vehicle_model(vehicle)
+    law = QuadrotorController(params, m)
+    q = euler_to_quat(tilt, tilt, 0.0)
+    ref = Reference(1.0, 0.0, (tilt, tilt, yaw_error), (0.0, 0.0, 0.0))
+    for k in range(3):
+        state = VehicleState(0.004 * k, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), q, (0.0, 0.0, 0.0))
+        cmd, _ = law.update(state, ref)
+    tau_z = cmd.torque_frd_nm[2]
+    hover = m.mass_kg * m.gravity_mps2 / (math.cos(tilt) ** 2)
+    assert abs(tau_z) > 0.02                                  # the law asks for yaw
+    if tilt == 0.0:
+        assert abs(tau_z) < m.torque_max_nm[2] * (m.thrust_max_n - hover) / 16.0     # the floor is free
+        assert cmd.thrust_n < m.thrust_max_n - 1.0            # it left headroom …
+        assert yaw_delivered(vehicle, cmd.thrust_n, tau_z) == pytest.approx(tau_z, rel=1e-9)    # … enough
+    else:
+        assert abs(tau_z) == pytest.approx(m.torque_max_nm[2])
+        assert cmd.thrust_n == pytest.approx(min(hover, m.thrust_max_n), rel=1e-12)

@@ -33,7 +33,7 @@ CUT_TOLERANCE = 1e-5          # controller.CUT_TOLERANCE
 TWO_PI = 2.0 * math.pi
 PARAM_ARRAYS = ("l1", "l2", "c", "r", "neg_l1", "neg_l2", "theta_max", "eps_max", "omega", "alpha_limit",
                 "sat_comp", "wrap", "delta0", "delta_min", "cos_min", "mass", "inv_j", "k", "u_min", "u_max",
-                "headroom", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
+                "headroom", "headroom_cmd", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
                 "cut_freeze", "lead", "corner", "corner2")      # per-vehicle constants (compacted)
 
 
@@ -134,7 +134,8 @@ class BatchGvac:
         self.k[0] = -np.array([m.gravity_mps2 for m in models])
         self.u_min = np.vstack([np.array([m.thrust_min_n for m in models]), -tq])
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
-        self.headroom = np.array([p.yaw_headroom == "reference" for p in params])
+        self.headroom = np.array([p.yaw_headroom != "none" for p in params])
+        self.headroom_cmd = np.array([p.yaw_headroom == "command" for p in params])
         self.span_half = 0.5 * (self.u_max[0] - self.u_min[0])
         self.weight = np.minimum(self.mass * np.array([m.gravity_mps2 for m in models]), self.u_max[0])
         self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
@@ -204,10 +205,15 @@ class BatchGvac:
             tau = np.where(self.ff, ff, tau)
         u = np.vstack((u_z, tau))
         u_max = self.u_max
-        if self.headroom.any():               # thrust_ceiling of J_z·|ψ̈_d| (yaw_headroom)
+        if self.headroom.any():               # thrust_ceiling of J_z·|ψ̈_d| or |τ_z| (yaw_headroom)
             need = np.minimum(j[2] * abs(ref.euler_acc_radps2[2]), u_max[3])
+            floor = self.weight
+            if self.headroom_cmd.any():       # |clip_control(τ_z)|, above min(W/cc, T_max)
+                tz = np.where(u[3] > u_max[3], u_max[3], np.where(u[3] < self.u_min[3], self.u_min[3], u[3]))
+                need = np.where(self.headroom_cmd, np.abs(np.where(np.isfinite(u[3]), tz, self.u_zero[3])), need)
+                floor = np.where(self.headroom_cmd, np.minimum(self.weight / cc, u_max[0]), floor)
             u_max = np.vstack((np.where(self.headroom, np.maximum(u_max[0] - self.span_half * np.minimum(
-                need / u_max[3], 1.0), self.weight), u_max[0]), u_max[1:]))
+                need / u_max[3], 1.0), floor), u_max[0]), u_max[1:]))
         u_sat = np.where(u > u_max, u_max, np.where(u < self.u_min, self.u_min, u))
         u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
         self._held = (u, u_sat, b_z, roll, pitch)

@@ -88,7 +88,7 @@ class QuadrotorController:
                          Channel(params.yaw, wrap=True))
         self._cos_min = math.cos(params.max_tilt_rad)
         self._ff = params.feedforward == "rigid_body"
-        self._headroom = params.yaw_headroom == "reference"
+        self._headroom = params.yaw_headroom
         self._lead = any(c.rate_lead_s for c in (params.roll, params.pitch, params.yaw))
         self._weight = min(model.mass_kg * model.gravity_mps2, model.thrust_max_n)
         tq = model.torque_max_nm
@@ -145,9 +145,12 @@ class QuadrotorController:
         tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
         u = (u_z, *tau)
         t_max = model.thrust_max_n
-        if self._headroom:                    # the yaw torque the reference needs, J_z·|ψ̈_d|,
+        if self._headroom == "reference":     # the yaw torque the reference needs, J_z·|ψ̈_d|,
             t_max = max(thrust_ceiling(model, min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2])),
                         self._weight)         # never below the weight
+        elif self._headroom == "command":     # the one commanded now, never below the thrust
+            t_max = max(thrust_ceiling(model, abs(clip_control(tau[2], -tq[2], tq[2]))),  # that holds
+                        min(self._weight / cc, t_max))                   # the altitude at this tilt
         u_sat = (clip_control(u_z, model.thrust_min_n, t_max),
                  clip_control(tau[0], -tq[0], tq[0]), clip_control(tau[1], -tq[1], tq[1]),
                  clip_control(tau[2], -tq[2], tq[2]))

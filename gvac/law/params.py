@@ -9,7 +9,7 @@ from flight_common.vehicle import VehicleParams
 
 GAIN_TYPES = ("I", "II", "III", "IV", "V", "VI")
 FEEDFORWARDS = ("none", "rigid_body")
-YAW_HEADROOMS = ("none", "reference")
+YAW_HEADROOMS = ("none", "reference", "command")
 VEHICLE_CUTS = ("compensate", "freeze", "ignore")
 INF = math.inf
 
@@ -117,9 +117,10 @@ class ControllerParams:
     delay_compensation: float | str = delay_compensation_param()
     feedforward: str = param("none", doc="known drift of the attitude channels: none (k = 0, "
                                          "the article's reading) or rigid_body (SPEC §1)")
-    yaw_headroom: str = param("none", doc="none, or reference: the altitude's thrust stops short "
+    yaw_headroom: str = param("none", doc="none; reference: the altitude's thrust stops short "
                               "of the maximum by what leaves the mixer the yaw torque J_z·|ψ̈_d| "
-                              "that the reference needs (thrust_ceiling)")
+                              "that the reference needs (thrust_ceiling); command: the yaw torque "
+                              "the law commands in this step, |τ_z| after its limit")
 
     def __post_init__(self):
         if self.yaw_headroom not in YAW_HEADROOMS:
