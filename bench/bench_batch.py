@@ -6,6 +6,9 @@
    motors, mixer, drag and ground: the scalar engine (``sim.simulate``) and the batch engine
    (``simulate_batch``) at N = 1, 100, 1000, 10000, in this one process (best of
    ``--repeats``; the batch figure counts the stepping loop, not building the N vehicles).
+   The scalar engine runs on one core; the batch engine's compiled kernels are numba's
+   parallel loops ("kernel_threads", the cores by default); key "batch_steps_per_s_one_core":
+   the batch at N = 1000 and 10000 with the kernels serial, as in a Dask task.
    On the article's `paper` scenario (the top-level keys) and on `gust` (step gusts,
    turbulence and sensor noise, whose seeded normal draws cost the same per vehicle as in
    the scalar engine: key "gust"). Written to FILE as {"scalar_steps_per_s": …,
@@ -18,6 +21,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -27,6 +31,7 @@ from pathlib import Path
 
 from machine import cpu_name
 
+from flight_common.kernels import serial_kernels
 from gvac.apps import config
 from gvac.apps.batch_sim import Flight, simulate_batch
 from gvac.apps.sim import simulate
@@ -48,13 +53,15 @@ def scalar_rate(scenario: str, repeats: int) -> float:
     return best
 
 
-def batch_rate(scenario: str, n: int, repeats: int) -> float:
+def batch_rate(scenario: str, n: int, repeats: int, one_core: bool = False) -> float:
+    """``one_core``: the compiled kernels serial (``serial_kernels``), as in a Dask task."""
     v, c = config.load("vehicle", "default"), config.load("controller", "tuned")
     s = dataclasses.replace(config.load("scenario", scenario), duration_s=SIM_S[n])
     flights = [Flight(v, c, dataclasses.replace(s, seed=i)) for i in range(n)]
     best = 0.0
     for _ in range(repeats):
-        r = simulate_batch(flights)
+        with serial_kernels() if one_core else contextlib.nullcontext():
+            r = simulate_batch(flights)
         best = max(best, n * r.physics_steps / r.wall_time_s)
     return best
 
@@ -96,6 +103,15 @@ def campaign_time(path: str) -> dict:
                 "vehicle_steps": stats["vehicle_steps"]}
 
 
+def _threads() -> int:
+    """The threads of numba's parallel kernels (1 without numba)."""
+    try:
+        import numba
+    except ImportError:
+        return 1
+    return numba.get_num_threads()
+
+
 def _jit() -> bool:
     from sitl_plant.batch import BatchPlant
     return BatchPlant([config.load("vehicle", "default")]).jit
@@ -109,7 +125,7 @@ def main() -> None:
     ap.add_argument("--campaign", default=None, metavar="FILE.yaml", help="also time this campaign")
     args = ap.parse_args()
     data: dict = {"cpu": cpu_name(), "cores": os.cpu_count(), "scenario": "paper", "controller": "tuned",
-                  "physics_hz": 1000, "control_hz": 250, "jit": _jit()}
+                  "physics_hz": 1000, "control_hz": 250, "jit": _jit(), "kernel_threads": _threads()}
     for scen in ("paper", "gust"):
         d = data if scen == "paper" else data.setdefault("gust", {})
         d["scalar_steps_per_s"] = scalar_rate(scen, args.repeats)
@@ -120,6 +136,12 @@ def main() -> None:
             d["batch_steps_per_s"][str(n)] = r
             print(f"{scen}: batch engine N = {n:>5}: {r:,.0f} vehicle-steps/s "
                   f"({r / d['scalar_steps_per_s']:.1f}× scalar)", flush=True)
+        d["batch_steps_per_s_one_core"] = {}
+        for n in SIZES[2:]:
+            r = batch_rate(scen, n, args.repeats, one_core=True)
+            d["batch_steps_per_s_one_core"][str(n)] = r
+            print(f"{scen}: batch engine N = {n:>5}, kernels serial (one core): {r:,.0f} "
+                  f"vehicle-steps/s ({r / d['scalar_steps_per_s']:.1f}× scalar)", flush=True)
     if args.dask:
         data["dask_wall_s"] = dask_ratio()
         d = data["dask_wall_s"]

@@ -105,8 +105,8 @@ class BatchPlant:
                  initial_yaw_rad: float = 0.0, disturbance_t0: float = 0.0, jit: bool | None = None):
         """``disturbances``, ``noise`` and ``seeds`` give one entry per vehicle; every vehicle's
         list of disturbances must have the same kinds in the same order (values may differ).
-        ``jit``: the RK4 step compiled by numba (``batch_jit``; the same numbers); None: where
-        numba is installed, unless the environment sets GVAC_BATCH_JIT=0."""
+        ``jit``: the RK4 step and the mixer compiled by numba (``batch_jit``; the same numbers);
+        None: where numba is installed, unless the environment sets GVAC_BATCH_JIT=0."""
         if not dt > 0.0:
             raise ValueError(f"physics dt must be > 0 s, got {dt}")
         self.vp = vp = BatchVehicles(vehicles)

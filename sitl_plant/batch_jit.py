@@ -1,15 +1,16 @@
-"""The RK4 step of ``BatchPlant`` compiled with numba, when numba is installed (optional).
-
-One loop over the vehicles, each step the scalar ``make_stepper`` code with plain floats, in
-the same order of operations; numba compiles without fast-math (no reassociation, no fused
-multiply-add), so the result is the numpy step's to the last bit (tests/test_batch.py checks
-it), only faster: the numpy step is bound by one pass over memory per operation.
+"""The RK4 step and the mixer of ``BatchPlant`` compiled with numba, when numba is installed
+(optional): each a loop over the vehicles (numba's parallel ``prange``; serial inside
+``flight_common.kernels.serial_kernels()``), each vehicle the scalar code (``make_stepper``,
+``Mixer.mix``) with plain floats, in the numpy step's order of operations; numba compiles
+without fast-math (no reassociation, no fused multiply-add), so the result is the numpy
+step's to the last bit (tests/test_batch.py checks both), only faster: the numpy step is bound
+by one pass over memory per operation.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from flight_common.fminmax import nan_max, nan_min
+from flight_common.kernels import compiled, nan_max, nan_min
 
 _nmax, _nmin = nan_max, nan_min      # compiled (inlined) below where numba is installed
 
@@ -133,7 +134,6 @@ def _mix_kernel(thrust, tx, ty, tz, four_a, four_kappa, lo_v, hi_v, roll_sign, p
 
 if numba is not None:
     _nmax, _nmin = numba.njit(inline="always")(nan_max), numba.njit(inline="always")(nan_min)
-    rk4_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_rk4_kernel)
-    mix_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_mix_kernel)
+    rk4_kernel, mix_kernel = compiled(numba, _rk4_kernel), compiled(numba, _mix_kernel)
 else:
     rk4_kernel = mix_kernel = None

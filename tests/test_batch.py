@@ -127,6 +127,13 @@ def test_the_compiled_mixer_is_the_numpy_mixer_to_the_last_bit(vehicle):
     np.testing.assert_array_equal(out_j, out_n)
     np.testing.assert_array_equal(sat_j, sat_n)
     assert np.isnan(out_n[:, :5]).all() and 0.1 < sat_n.mean() < 0.9
+    with np.errstate(invalid="ignore"):       # which branches were taken, from what was delivered
+        w = ref.rotor_wrench(out_n)
+    ok = np.isfinite(w).all(axis=0)
+    roll_kept = np.isclose(w[1], tq[0], rtol=1e-9, atol=1e-12)
+    assert (ok & ~roll_kept).any()                                       # span scaled
+    assert (ok & roll_kept & ~np.isclose(w[3], tq[2], rtol=1e-9, atol=1e-12)).any()   # yaw cut alone
+    assert (ok & roll_kept & ~np.isclose(w[0], thrust, rtol=1e-9, atol=1e-12)).any()  # collective moved
     with np.errstate(invalid="ignore"):
         np.testing.assert_array_equal(jit.mix(thrust, tq), ref.mix(thrust, tq))
 
@@ -227,3 +234,26 @@ def test_the_compiled_step_integration_is_the_numpy_one_to_the_last_bit(vehicle)
             np.testing.assert_array_equal(getattr(laws[0], name), getattr(laws[1], name), err_msg=f"{name}, step {k}")
         np.testing.assert_array_equal(outs[0][0].torque_frd_nm, outs[1][0].torque_frd_nm)
     assert (laws[1].theta_hat == laws[1].theta_max).any() and outs[1][1].cut.any()    # limits and cuts were hit
+
+
+def test_serial_kernels_give_the_parallel_kernels_numbers(vehicle, tuned):
+    """Inside ``serial_kernels()`` (a campaign's Dask task) every compiled kernel runs its
+    serial version: a dispersed gust batch gives the same figures to the last bit."""
+    pytest.importorskip("numba")
+    from flight_common.kernels import kernels_serial, serial_kernels
+    gust = config.load("scenario", "gust")
+    early = dataclasses.replace(gust.disturbances[0], start_s=1.0)
+    scen = dataclasses.replace(gust, duration_s=2.5, disturbances=(early, gust.disturbances[-1]))
+    rng = np.random.default_rng(12)
+    flights = [Flight(dataclasses.replace(vehicle, mass_kg=rng.uniform(1.6, 2.0)), tuned,
+                      dataclasses.replace(scen, seed=i)) for i in range(40)]
+    par = simulate_batch(flights)
+    with serial_kernels():
+        assert kernels_serial()
+        ser = simulate_batch(flights)
+    assert not kernels_serial()
+    from sitl_plant.batch_jit import rk4_kernel
+    assert rk4_kernel.serial.signatures and rk4_kernel.parallel.signatures      # both ran
+    assert par.metrics["peak_disturbed_z"].min() > 0.0
+    for k, v in par.metrics.items():
+        np.testing.assert_array_equal(ser.metrics[k], v, err_msg=k)

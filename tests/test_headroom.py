@@ -56,14 +56,14 @@ def test_yaw_headroom_wins_yaw_on_aggressive_and_changes_nothing_where_thrust_is
                 assert on[c]["rmse_after_settle"] == pytest.approx(was[c]["rmse_after_settle"], rel=1e-2), (name, c)
 
 
-@pytest.mark.parametrize("tilt, yaw_error", [(0.0, 0.001), (0.5, 0.3), (0.9, 0.3)])
+@pytest.mark.parametrize("tilt, yaw_error", [(0.0, 0.001), (0.3, 0.3), (0.5, 0.3)])
 def test_command_headroom_leaves_the_mixer_the_yaw_commanded_above_the_hover_thrust_of_the_tilt(vehicle, tilt,
                                                                                                   yaw_error):
     """`yaw_headroom: command` (tuned-ff), the altitude 2 m low (its thrust wants the maximum)
     and a yaw error: level and a small error, the mixer delivers the whole yaw torque the law
     commands at the thrust it commands (checked with the SITL's mixer); tilted by φ = θ = tilt
     and a yaw torque at its limit (its headroom, 16 N, would take the thrust below the weight),
-    the thrust is W/(cos φ cos θ) (or the maximum): the thrust that holds the altitude."""
+    the thrust is W/(cos φ cos θ): the thrust that holds the altitude."""
     from flight_common.frames import euler_to_quat
     from flight_common.types import VehicleState
     from gvac.law.controller import QuadrotorController, Reference
@@ -82,7 +82,9 @@ def test_command_headroom_leaves_the_mixer_the_yaw_commanded_above_the_hover_thr
     if tilt == 0.0:
         assert abs(tau_z) < m.torque_max_nm[2] * (m.thrust_max_n - hover) / 16.0     # the floor is free
         assert cmd.thrust_n < m.thrust_max_n - 1.0            # it left headroom …
+        assert cmd.thrust_n == pytest.approx(thrust_ceiling(m, abs(tau_z)), rel=1e-12)    # … no more
         assert yaw_delivered(vehicle, cmd.thrust_n, tau_z) == pytest.approx(tau_z, rel=1e-9)    # … enough
     else:
         assert abs(tau_z) == pytest.approx(m.torque_max_nm[2])
-        assert cmd.thrust_n == pytest.approx(min(hover, m.thrust_max_n), rel=1e-12)
+        assert thrust_ceiling(m, abs(tau_z)) < hover < m.thrust_max_n   # the floor binds
+        assert cmd.thrust_n == pytest.approx(hover, rel=1e-12)

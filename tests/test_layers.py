@@ -54,7 +54,7 @@ def project_modules() -> dict[str, set[str]]:
 ALLOWED = {     # besides the standard library and the layer itself (the README's table)
     "flight_common": set(),
     "impair": set(),
-    "law": {"flight_common", "numpy", "numba"},    # numba: batch_jit (the batch law's fuzzy norm), optional
+    "law": {"flight_common", "numpy", "numba"},    # numba: batch_jit (fuzzy norm, step integration), optional
     "mavlink_bridge": {"flight_common", "pymavlink"},
     "sitl_plant": {"flight_common", "mavlink_bridge", "numpy", "numba"},   # numba: batch_jit, optional
     "apps": {"flight_common", "law", "mavlink_bridge", "sitl_plant", "impair", "numpy", "yaml", "matplotlib",

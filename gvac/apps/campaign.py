@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flight_common.kernels import serial_kernels
+
 from .batch_sim import metric_names, simulate_batch
 from .campaign_spec import Campaign, chunk_flights, load_campaign
 from .config import ConfigError
@@ -32,8 +34,10 @@ PACKAGES = ("flight_common", "gvac", "sitl_plant")
 
 
 def code_version() -> str:
-    """SHA-256 of the source and presets of the packages a run depends on."""
-    h = hashlib.sha256()
+    """SHA-256 of the source and presets of the packages a run depends on, and of whether the
+    batch kernels run compiled (the fuzzy norm's exp then is libm's, a few ulps off numpy's)."""
+    from gvac.law.batch_jit import jit_default
+    h = hashlib.sha256(b"jit" if jit_default() else b"numpy")
     root = Path(__file__).resolve().parents[2]
     for pkg in PACKAGES:
         for p in sorted((root / pkg).rglob("*")):
@@ -42,24 +46,13 @@ def code_version() -> str:
     return h.hexdigest()
 
 
-def _one_core() -> None:
-    """A task flies on its worker's one thread: the batch engine's compiled kernels (numba's
-    parallel loops over the vehicles) are held to it too, so that N workers use N cores, not
-    N × cores (the numbers do not depend on it: the vehicles of a loop share nothing)."""
-    try:
-        import numba
-    except ImportError:
-        return
-    numba.set_num_threads(1)
-
-
 def run_chunk(camp: Campaign, chunk: tuple[str, int, int]) -> dict:
     """One Dask task: fly the chunk's draws for its controller; the rows as columns."""
     label, a, b = chunk
     flights, rows = chunk_flights(camp, label, a, b)
-    _one_core()
     t0 = time.perf_counter()
-    res = simulate_batch(flights)
+    with serial_kernels():       # the workers are the parallelism (kernels.serial_kernels)
+        res = simulate_batch(flights)
     wall = time.perf_counter() - t0
     cols = {k: [r.get(k) for r in rows] for k in rows[0]}
     for name in metric_names():

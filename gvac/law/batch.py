@@ -32,7 +32,7 @@ CHANNEL_FIELDS = ("altitude", "roll", "pitch", "yaw")
 CUT_TOLERANCE = 1e-5          # controller.CUT_TOLERANCE
 TWO_PI = 2.0 * math.pi
 PARAM_ARRAYS = ("l1", "l2", "c", "r", "neg_l1", "neg_l2", "theta_max", "eps_max", "omega", "alpha_limit",
-                "sat_comp", "wrap", "delta0", "delta_min", "cos_min", "mass", "inv_j", "k", "u_min", "u_max",
+                "sat_comp", "delta0", "delta_min", "cos_min", "mass", "u_min", "u_max",
                 "headroom", "headroom_cmd", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
                 "cut_freeze", "lead", "corner", "corner2")      # per-vehicle constants (compacted)
 
@@ -106,6 +106,8 @@ class BatchGvac:
         self.g_v2 = BatchGain([[c.gain_v2 for c in row] for row in chans], exact)
         self.g_zeta2 = BatchGain([[c.gain_zeta2 for c in row] for row in chans], exact)
         self.jit = jit_default() if jit is None else jit
+        if self.jit and advance_kernel is None:
+            raise ValueError("jit=True needs numba (pip install numba)")
         self.fuzzy = BatchFuzzy([[c.fuzzy for c in row] for row in chans], exact, self.jit)
 
         def f(name):
@@ -115,7 +117,6 @@ class BatchGvac:
         self.theta_max, self.eps_max = f("theta_max"), f("eps_max")
         self.omega, self.alpha_limit = f("omega_n"), f("alpha_limit")
         self.sat_comp = np.array([[c.saturation_compensation for c in row] for row in chans])
-        self.wrap = np.array([[i == 3] * n for i in range(4)])
         # one scalar CommandFilter per distinct (ω_n, η): the scalar's own ZOH matrices and cache
         self._filters = {}
         self._filter_of = [[self._filters.setdefault((c.omega_n, c.eta), CommandFilter(c.omega_n, c.eta))
@@ -128,10 +129,7 @@ class BatchGvac:
         self.cos_min = np.array([math.cos(p.max_tilt_rad) for p in params])
         self.mass = np.array([m.mass_kg for m in models])
         jj = np.array([m.inertia_kgm2 for m in models]).T
-        self.inv_j = 1.0 / jj
         tq = np.array([m.torque_max_nm for m in models]).T
-        self.k = np.zeros((4, n))
-        self.k[0] = -np.array([m.gravity_mps2 for m in models])
         self.u_min = np.vstack([np.array([m.thrust_min_n for m in models]), -tq])
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
         self.headroom = np.array([p.yaw_headroom != "none" for p in params])

@@ -1,5 +1,6 @@
 """Two pieces of the batch law compiled with numba, when numba is installed (optional, as
-``sitl_plant.batch_jit``), each a parallel loop over the vehicles.
+``sitl_plant.batch_jit``), each a loop over the vehicles (numba's parallel ``prange``; serial
+inside ``flight_common.kernels.serial_kernels()``).
 
 ``advance_kernel``: ``BatchGvac._channel_advance`` (the command filter's ZOH step, ζ1, ζ2, Θ̂
 and ε̂ by forward Euler, projected, frozen), in its order of operations, without fast-math:
@@ -17,7 +18,7 @@ from __future__ import annotations
 import math
 import os
 
-from flight_common.fminmax import nan_max, nan_min
+from flight_common.kernels import compiled, nan_max, nan_min
 
 _nmax, _nmin = nan_max, nan_min      # compiled (inlined) below where numba is installed
 
@@ -83,8 +84,7 @@ def _advance_kernel(dt, v2, zeta1, zeta2, s_z1, s_z2, alpha, x_c, th_term, eps_t
 
 if numba is not None:
     _nmax, _nmin = numba.njit(inline="always")(nan_max), numba.njit(inline="always")(nan_min)
-    norm2_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_norm2_kernel)
-    advance_kernel = numba.njit(cache=True, parallel=True, error_model="numpy")(_advance_kernel)
+    norm2_kernel, advance_kernel = compiled(numba, _norm2_kernel), compiled(numba, _advance_kernel)
 else:
     norm2_kernel = advance_kernel = None
 
