@@ -5,8 +5,9 @@ and latency (a ``Flight``); the batch shares the reference, the duration and the
 control rates. Step order at each physics step k (t = k·dt), as ``sim.simulate``: on a
 control sample the sensors measure, the controllers compute from that sample and the
 reference at t, the command is mixed (a pure function of it) and queued for t + latency;
-rotor commands due by t go to the motors; the plant steps. Per-flight figures are accumulated on the fly (no log is kept, except for
-the flights named in ``record``, whose log has ``metrics.LOG_COLUMNS``).
+rotor commands due by t go to the motors; the plant steps. Per-flight figures are
+accumulated on the fly (no log is kept, except for the flights named in ``record``, whose
+log has ``metrics.LOG_COLUMNS``).
 """
 from __future__ import annotations
 

@@ -16,8 +16,13 @@ def compact(a: np.ndarray) -> np.ndarray:
     broadcast view of one column: the same numbers, but an operation reads one value, not N
     (at N = 10 000 the law is bound by memory traffic, and most batches share their tuning)."""
     a = np.asarray(a)
-    if a.ndim >= 1 and a.shape[-1] > 1 and (a == a[..., :1]).all():
-        return np.broadcast_to(a[..., :1], a.shape)
+    if a.ndim >= 1 and a.shape[-1] > 1:
+        first = a[..., :1]
+        same = a == first
+        if a.dtype.kind == "f":
+            same &= np.signbit(a) == np.signbit(first)      # −0.0 is not 0.0 here
+        if same.all():
+            return np.broadcast_to(first, a.shape)
     return a
 
 
