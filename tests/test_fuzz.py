@@ -2,7 +2,8 @@
 flight: over 100 000 hostile messages, no crash, nothing refused applied, the flight within
 its bounds, and every counter equal to what the fuzzer built."""
 import json
-import socket
+import os
+import pickle
 import subprocess
 import sys
 import time
@@ -14,6 +15,19 @@ from sitl_helpers import ROOT, Sitl
 
 COUNTED = ("malformed", "unknown_message", "wrong_target", "invalid_field", "reordered",
            "from_future", "bad_signature")
+
+
+SENDER = """
+import pickle, socket, sys, time
+datagrams = pickle.loads(open(sys.argv[1], "rb").read())
+port, spread_s = int(sys.argv[2]), float(sys.argv[3])
+fz = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+t0 = time.monotonic()
+for i in range(0, len(datagrams), 100):            # bursts of 100 datagrams
+    for d in datagrams[i:i + 100]:
+        fz.sendto(d, ("127.0.0.1", port))
+    time.sleep(max(0.0, t0 + spread_s * (i + 100) / len(datagrams) - time.monotonic()))
+"""
 
 
 def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=None, spread_s: float = 20.0):
@@ -34,13 +48,14 @@ def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=No
             if "flying the scenario" in line:
                 break
         time.sleep(1.0)
-        fz = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        t0 = time.monotonic()
-        for i in range(0, len(datagrams), 100):            # bursts of 100 datagrams
-            for d in datagrams[i:i + 100]:
-                fz.sendto(d, ("127.0.0.1", port))
-            time.sleep(max(0.0, t0 + spread_s * (i + 100) / len(datagrams) - time.monotonic()))
-        fz.close()
+        blob = tmp_path / "datagrams.pickle"
+        blob.write_bytes(pickle.dumps(datagrams))
+        # the attacker is its own process at the lowest CPU priority: on a vehicle the attacker's
+        # CPU is not the vehicle's, while its datagrams are (the SITL still judges every one);
+        # sharing 2 cores at equal priority, a 200 ms stall of the SITL was seen once in CI
+        sender = subprocess.Popen([sys.executable, "-c", SENDER, str(blob), str(port), str(spread_s)],
+                                  preexec_fn=lambda: os.nice(19))
+        assert sender.wait(timeout=60 + spread_s) == 0
         out, err = ctl.communicate(timeout=90 + spread_s)
         stats = sitl.stop()
     assert ctl.returncode == 0, out + err

@@ -14,7 +14,9 @@ from .params import GAIN_TYPES, GainParams
 def compact(a: np.ndarray) -> np.ndarray:
     """A parameter array (…, N) that is the same for every vehicle of the batch, as a read-only
     broadcast view of one column: the same numbers, but an operation reads one value, not N
-    (at N = 10 000 the law is bound by memory traffic, and most batches share their tuning)."""
+    (at N = 10 000 the law is bound by memory traffic, and most batches share their tuning).
+    numba compiles a kernel once per mix of such views and full arrays it is given (a view is
+    another array type), each then cached on disk."""
     a = np.asarray(a)
     if a.ndim >= 1 and a.shape[-1] > 1:
         first = a[..., :1]
