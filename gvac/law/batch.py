@@ -203,17 +203,18 @@ class BatchGvac:
             tau = np.where(self.ff, ff, tau)
         u = np.vstack((u_z, tau))
         u_max = self.u_max
-        if self.headroom.any():               # thrust_ceiling of J_z·|ψ̈_d| or |τ_z| (yaw_headroom)
-            need = np.minimum(j[2] * abs(ref.euler_acc_radps2[2]), u_max[3])
-            floor = self.weight
-            if self.headroom_cmd.any():       # |clip_control(τ_z)|, above min(W/cc, T_max)
-                tz = np.where(u[3] > u_max[3], u_max[3], np.where(u[3] < self.u_min[3], self.u_min[3], u[3]))
-                need = np.where(self.headroom_cmd, np.abs(np.where(np.isfinite(u[3]), tz, self.u_zero[3])), need)
-                floor = np.where(self.headroom_cmd, np.minimum(self.weight / cc, u_max[0]), floor)
-            u_max = np.vstack((np.where(self.headroom, np.maximum(u_max[0] - self.span_half * np.minimum(
-                need / u_max[3], 1.0), floor), u_max[0]), u_max[1:]))
         u_sat = np.where(u > u_max, u_max, np.where(u < self.u_min, self.u_min, u))
         u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
+        if self.headroom.any():       # thrust_ceiling of J_z·|ψ̈_d| or of |τ_z| as limited (yaw_headroom)
+            need = np.minimum(j[2] * abs(ref.euler_acc_radps2[2]), u_max[3])
+            floor = self.weight
+            if self.headroom_cmd.any():       # |τ_z| limited, above min(W/cc, T_max)
+                need = np.where(self.headroom_cmd, np.abs(u_sat[3]), need)
+                floor = np.where(self.headroom_cmd, np.minimum(self.weight / cc, u_max[0]), floor)
+            top = np.where(self.headroom, np.maximum(u_max[0] - self.span_half * np.minimum(
+                need / u_max[3], 1.0), floor), u_max[0])
+            thrust = np.where(u[0] > top, top, np.where(u[0] < self.u_min[0], self.u_min[0], u[0]))
+            u_sat[0] = np.where(np.isfinite(u[0]), thrust, self.u_zero[0])
         self._held = (u, u_sat, b_z, roll, pitch)
         z1, _, v1, v2, zeta1, zeta2, _, _, alpha, _, x_c_dot = self._step[:11]
         st = BatchStatus(t, delta, z1, v1, v2, zeta1, zeta2, alpha, self.theta_hat, self.eps_hat,

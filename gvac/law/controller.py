@@ -145,15 +145,15 @@ class QuadrotorController:
         tq = model.torque_max_nm if self.output == "torque" else (math.inf, math.inf, math.inf)
         u = (u_z, *tau)
         t_max = model.thrust_max_n
+        tau_z = clip_control(tau[2], -tq[2], tq[2])
         if self._headroom == "reference":     # the yaw torque the reference needs, J_z·|ψ̈_d|,
             t_max = max(thrust_ceiling(model, min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2])),
                         self._weight)         # never below the weight
         elif self._headroom == "command":     # the one commanded now, never below the thrust
-            t_max = max(thrust_ceiling(model, abs(clip_control(tau[2], -tq[2], tq[2]))),  # that holds
+            t_max = max(thrust_ceiling(model, abs(tau_z)),                       # that holds
                         min(self._weight / cc, t_max))                   # the altitude at this tilt
         u_sat = (clip_control(u_z, model.thrust_min_n, t_max),
-                 clip_control(tau[0], -tq[0], tq[0]), clip_control(tau[1], -tq[1], tq[1]),
-                 clip_control(tau[2], -tq[2], tq[2]))
+                 clip_control(tau[0], -tq[0], tq[0]), clip_control(tau[1], -tq[1], tq[1]), tau_z)
         self._held = (u, u_sat, b_z, roll, pitch)
         st = (ch_z.status(u[0], u_sat[0], u[0] != u_sat[0]), ch_r.status(u[1], u_sat[1], u[1] != u_sat[1]),
               ch_p.status(u[2], u_sat[2], u[2] != u_sat[2]), ch_y.status(u[3], u_sat[3], u[3] != u_sat[3]))
