@@ -130,18 +130,15 @@ def main() -> None:
         d = data if scen == "paper" else data.setdefault("gust", {})
         d["scalar_steps_per_s"] = scalar_rate(scen, args.repeats)
         print(f"{scen}: scalar engine: {d['scalar_steps_per_s']:,.0f} vehicle-steps/s", flush=True)
-        d["batch_steps_per_s"] = {}
-        for n in SIZES:
-            r = batch_rate(scen, n, args.repeats)
-            d["batch_steps_per_s"][str(n)] = r
-            print(f"{scen}: batch engine N = {n:>5}: {r:,.0f} vehicle-steps/s "
-                  f"({r / d['scalar_steps_per_s']:.1f}× scalar)", flush=True)
-        d["batch_steps_per_s_one_core"] = {}
-        for n in SIZES[2:]:
-            r = batch_rate(scen, n, args.repeats, one_core=True)
-            d["batch_steps_per_s_one_core"][str(n)] = r
-            print(f"{scen}: batch engine N = {n:>5}, kernels serial (one core): {r:,.0f} "
-                  f"vehicle-steps/s ({r / d['scalar_steps_per_s']:.1f}× scalar)", flush=True)
+        for key, sizes, one_core, label in (("batch_steps_per_s", SIZES, False, ""),
+                                            ("batch_steps_per_s_one_core", SIZES[2:], True,
+                                             ", kernels serial (one core)")):
+            d[key] = {}
+            for n in sizes:
+                r = batch_rate(scen, n, args.repeats, one_core=one_core)
+                d[key][str(n)] = r
+                print(f"{scen}: batch engine N = {n:>5}{label}: {r:,.0f} vehicle-steps/s "
+                      f"({r / d['scalar_steps_per_s']:.1f}× scalar)", flush=True)
     if args.dask:
         data["dask_wall_s"] = dask_ratio()
         d = data["dask_wall_s"]
