@@ -83,7 +83,7 @@ def test_quick_bench_findings_hold_as_numbers(quick_bench):
     """The README's bench findings on the quick bench's scenarios, from bench.json:
     GVAC's RMSE ≤ 0.5 × PID's on every channel of the disturbance scenarios; in the step
     gusts the best gain type's peak |e| ≤ 0.9 × `static`'s on z, roll and pitch (the yaw
-    has its own test); the six gain types, matched at small error, within 1 % of one
+    has its own test, below); the six gain types, matched at small error, within 1 % of one
     another in mean RMSE; `tuned-ff` below `tuned` on `paper`'s
     attitude (the model terms it adds are exactly what `tuned` leaves to f_i)."""
     r = _results(quick_bench)
@@ -104,9 +104,9 @@ def test_quick_bench_findings_hold_as_numbers(quick_bench):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met: in the step gusts the yaw peak "
-                   "of the best gain type is above 0.9 × static's (docs/benchmarks.md)")
 def test_quick_bench_yaw_gust_peak_of_the_best_gain_type_is_below_static(quick_bench):
+    """Issue 12: the yaw too (1.04 × with the command filter at ω_n = 100, where the loops
+    rang after the torque gust; `tuned.yaml`)."""
     r = _results(quick_bench)
     best = min(r[g, "steps", "yaw"]["peak_disturbed"] for g in GVAC_TYPES)
     assert best <= 0.9 * r["static", "steps", "yaw"]["peak_disturbed"]
