@@ -8,7 +8,7 @@ import pytest
 
 from gvac.apps import config
 from gvac.apps.sim import simulate
-from gvac.law.params import thrust_ceiling, vehicle_model
+from gvac.law.params import priority_floor, thrust_ceiling, vehicle_model
 from sitl_plant.mixer import Mixer
 
 
@@ -69,6 +69,7 @@ def test_command_headroom_leaves_the_mixer_the_yaw_commanded_above_the_hover_thr
     from gvac.law.controller import QuadrotorController, Reference
     params = config.load("controller", "tuned-ff")
     assert params.yaw_headroom == "command"
+    params = dataclasses.replace(params, altitude_priority_m=math.inf)    # 2 m low: its own test
     m = vehicle_model(vehicle)
     law = QuadrotorController(params, m)
     q = euler_to_quat(tilt, tilt, 0.0)
@@ -88,3 +89,53 @@ def test_command_headroom_leaves_the_mixer_the_yaw_commanded_above_the_hover_thr
         assert abs(tau_z) == pytest.approx(m.torque_max_nm[2])
         assert thrust_ceiling(m, abs(tau_z)) < hover < m.thrust_max_n   # the floor binds
         assert cmd.thrust_n == pytest.approx(hover, rel=1e-12)
+
+
+def test_priority_floor_moves_from_the_headroom_floor_to_the_altitude_thrust_between_h_and_2h():
+    """``priority_floor`` with h = 0.1 m, floor 20 N, the altitude asking 30 N: untouched up
+    to 0.1 m low, half way (25 N) at 0.15 m, all of it from 0.2 m; never below the floor,
+    nothing with h = inf or a NaN thrust."""
+    assert priority_floor(20.0, 30.0, 0.05, 0.1) == 20.0
+    assert priority_floor(20.0, 30.0, 0.10, 0.1) == 20.0
+    assert priority_floor(20.0, 30.0, 0.15, 0.1) == pytest.approx(25.0, abs=1e-12)
+    assert priority_floor(20.0, 30.0, 0.20, 0.1) == pytest.approx(30.0, abs=1e-12)
+    assert priority_floor(20.0, 30.0, 3.0, 0.1) == 30.0
+    assert priority_floor(20.0, 30.0, -1.0, 0.1) == 20.0        # above the reference
+    assert priority_floor(20.0, 15.0, 3.0, 0.1) == 20.0         # the altitude asks less
+    assert priority_floor(20.0, 30.0, 3.0, math.inf) == 20.0
+    assert priority_floor(20.0, math.nan, 3.0, 0.1) == 20.0
+
+
+def _thrust_after(params, vehicle, low_m, yaw_error=0.3):
+    """The thrust [N] the law commands after three steps level at 1 m, the altitude
+    reference ``low_m`` above, the yaw ``yaw_error`` off (its torque at the limit)."""
+    from flight_common.types import VehicleState
+    from gvac.law.controller import QuadrotorController, Reference
+    law = QuadrotorController(params, vehicle_model(vehicle))
+    ref = Reference(1.0 + low_m, 0.0, (0.0, 0.0, yaw_error), (0.0, 0.0, 0.0))
+    for k in range(3):
+        state = VehicleState(0.004 * k, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        cmd, _ = law.update(state, ref)
+    assert abs(cmd.torque_frd_nm[2]) == pytest.approx(vehicle_model(vehicle).torque_max_nm[2])
+    return cmd.thrust_n
+
+
+@pytest.mark.parametrize("low_m", [0.05, 0.15, 0.3])
+def test_altitude_priority_takes_the_thrust_back_from_yaw_when_the_vehicle_is_low(vehicle, low_m):
+    """`tuned-ff` (altitude_priority_m 0.1), level, yaw torque at its limit (headroom 16 N),
+    the vehicle ``low_m`` below its altitude reference, against two other paths on the same
+    state: the law without the priority (the headroom's floor, the weight at this tilt) and
+    the law without any headroom (the altitude's own thrust). 5 cm low: the first; 30 cm low:
+    the second; 15 cm low: their mean (half way between h and 2h)."""
+    ff = config.load("controller", "tuned-ff")
+    assert ff.altitude_priority_m == 0.1
+    m = vehicle_model(vehicle)
+    with_prio = _thrust_after(ff, vehicle, low_m)
+    headroom = _thrust_after(dataclasses.replace(ff, altitude_priority_m=math.inf), vehicle, low_m)
+    altitude = _thrust_after(dataclasses.replace(ff, yaw_headroom="none"), vehicle, low_m)
+    assert headroom == pytest.approx(m.mass_kg * m.gravity_mps2, rel=1e-12)     # W/cos 0
+    assert altitude > headroom + 1.0                      # the altitude asks for more
+    share = {0.05: 0.0, 0.15: 0.5, 0.3: 1.0}[low_m]
+    assert with_prio == pytest.approx(headroom + share * (altitude - headroom), rel=1e-12)
+    if share == 1.0:
+        assert yaw_delivered(vehicle, with_prio, m.torque_max_nm[2]) < m.torque_max_nm[2]   # yaw gave way

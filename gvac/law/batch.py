@@ -33,7 +33,7 @@ CUT_TOLERANCE = 1e-5          # controller.CUT_TOLERANCE
 TWO_PI = 2.0 * math.pi
 PARAM_ARRAYS = ("l1", "l2", "c", "r", "neg_l1", "neg_l2", "theta_max", "eps_max", "omega", "alpha_limit",
                 "sat_comp", "delta0", "delta_min", "cos_min", "mass", "u_min", "u_max",
-                "headroom", "headroom_cmd", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
+                "headroom", "headroom_cmd", "priority", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
                 "cut_freeze", "lead", "corner", "corner2")      # per-vehicle constants (compacted)
 
 
@@ -134,6 +134,8 @@ class BatchGvac:
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
         self.headroom = np.array([p.yaw_headroom != "none" for p in params])
         self.headroom_cmd = np.array([p.yaw_headroom == "command" for p in params])
+        self.priority = np.array([p.altitude_priority_m for p in params])
+        self.any_priority = bool(np.isfinite(self.priority).any())
         self.span_half = 0.5 * (self.u_max[0] - self.u_min[0])
         self.weight = np.minimum(self.mass * np.array([m.gravity_mps2 for m in models]), self.u_max[0])
         self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
@@ -211,6 +213,13 @@ class BatchGvac:
             if self.headroom_cmd.any():       # |τ_z| limited, above min(W/cc, T_max)
                 need = np.where(self.headroom_cmd, np.abs(u_sat[3]), need)
                 floor = np.where(self.headroom_cmd, np.minimum(self.weight / cc, u_max[0]), floor)
+            if self.any_priority:             # priority_floor: toward the altitude's thrust when low
+                fin = np.isfinite(self.priority)
+                low = xd[0] - x1[0]
+                share = np.where(fin, np.minimum(np.maximum(low / np.where(fin, self.priority, 1.0) - 1.0,
+                                                            0.0), 1.0), 0.0)
+                want = np.minimum(u[0], u_max[0])
+                floor = np.where(want > floor, floor + share * (want - floor), floor)
             top = np.where(self.headroom, np.maximum(u_max[0] - self.span_half * np.minimum(
                 need / u_max[3], 1.0), floor), u_max[0])
             thrust = np.where(u[0] > top, top, np.where(u[0] < self.u_min[0], self.u_min[0], u[0]))

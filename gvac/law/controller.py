@@ -13,7 +13,7 @@ from flight_common.types import DeliveredWrench, VehicleState
 
 from .adaptive import delta_schedule
 from .channel import Channel, ChannelStatus, clip_control
-from .params import ControllerParams, VehicleModel, thrust_ceiling
+from .params import ControllerParams, VehicleModel, priority_floor, thrust_ceiling
 from .stepclock import StepClock
 
 CHANNELS = ("z", "roll", "pitch", "yaw")
@@ -146,12 +146,13 @@ class QuadrotorController:
         u = (u_z, *tau)
         t_max = model.thrust_max_n
         tau_z = clip_control(tau[2], -tq[2], tq[2])
-        if self._headroom == "reference":     # the yaw torque the reference needs, J_z·|ψ̈_d|,
-            t_max = max(thrust_ceiling(model, min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2])),
-                        self._weight)         # never below the weight
-        elif self._headroom == "command":     # the one commanded now, never below the thrust
-            t_max = max(thrust_ceiling(model, abs(tau_z)),                       # that holds
-                        min(self._weight / cc, t_max))                   # the altitude at this tilt
+        if self._headroom != "none":
+            if self._headroom == "reference":     # the yaw torque the reference needs, J_z·|ψ̈_d|,
+                need, floor = min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2]), self._weight   # never
+            else:       # the one commanded now, never below the thrust that     below the weight
+                need, floor = abs(tau_z), min(self._weight / cc, t_max)    # holds the altitude at this tilt
+            floor = priority_floor(floor, min(u_z, t_max), ref.altitude_m - alt, p.altitude_priority_m)
+            t_max = max(thrust_ceiling(model, need), floor)
         u_sat = (clip_control(u_z, model.thrust_min_n, t_max),
                  clip_control(tau[0], -tq[0], tq[0]), clip_control(tau[1], -tq[1], tq[1]), tau_z)
         self._held = (u, u_sat, b_z, roll, pitch)

@@ -121,6 +121,11 @@ class ControllerParams:
                               "of the maximum by what leaves the mixer the yaw torque J_z·|ψ̈_d| "
                               "that the reference needs (thrust_ceiling); command: the yaw torque "
                               "the law commands in this step, |τ_z| after its limit")
+    altitude_priority_m: float = param(math.inf, "m", 0.0, lo_open=True,
+                                       doc="with a yaw headroom: the vehicle this far below its "
+                                           "altitude reference starts taking back the thrust the "
+                                           "headroom leaves to yaw, all of it at twice as far "
+                                           "(priority_floor); inf: never")
 
     def __post_init__(self):
         if self.yaw_headroom not in YAW_HEADROOMS:
@@ -150,6 +155,17 @@ def thrust_ceiling(m: VehicleModel, yaw_torque_nm: float) -> float:
     the top, so H = (T_max − T_min)/2 · |τ|/τ_max,yaw (|τ| capped at τ_max,yaw)."""
     share = min(abs(yaw_torque_nm) / m.torque_max_nm[2], 1.0) if m.torque_max_nm[2] > 0.0 else 0.0
     return m.thrust_max_n - 0.5 * (m.thrust_max_n - m.thrust_min_n) * share
+
+
+def priority_floor(floor_n: float, thrust_n: float, low_m: float, priority_m: float) -> float:
+    """The yaw headroom's floor [N] with ``altitude_priority_m``: ``floor_n`` (what the
+    headroom never goes below) raised toward the altitude's own thrust ``thrust_n`` as the
+    vehicle is ``low_m`` below its altitude reference, linearly from ``priority_m`` (none of
+    it) to 2·``priority_m`` (all of it: the headroom gives way to the altitude)."""
+    if not math.isfinite(priority_m) or not thrust_n > floor_n:      # also a NaN thrust
+        return floor_n
+    share = min(max(low_m / priority_m - 1.0, 0.0), 1.0)
+    return floor_n + share * (thrust_n - floor_n)
 
 
 def vehicle_model(v: VehicleParams) -> VehicleModel:

@@ -25,6 +25,7 @@
 extends: tuned
 feedforward: rigid_body
 yaw_headroom: command
+altitude_priority_m: 0.1
 defaults:
   vehicle_cut: compensate
   l2: 2.7
