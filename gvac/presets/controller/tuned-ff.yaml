@@ -8,7 +8,7 @@
 # (rate-100, latency, gust, turbulence no worse than 2 × the previous tuned-ff), then rounded
 # and checked on 24 dispersed vehicles (mass and inertia ±3 %, motor lag 18–22 ms).
 # - Floor k0 = 16 /s (cap 38, yaw 32) and l2 = 2.7 (tuned: 10, 20, 0.5); command filter
-#   ω_n = 200 rad/s as `tuned` (ω_n·dt = 0.8 at 250 Hz, discretised exactly).
+#   ω_n = 200 rad/s (ω_n·dt = 0.8 at 250 Hz, discretised exactly), η = 1 (tuned: 100, 0.7).
 # - l1 = 2.25 (roll, pitch), 1.85 (yaw): what is left of the attitude error is mostly ζ1,
 #   which settles where l1·ζ1/δ balances the filter lag, |z1| ≈ δ_min·|x_c − α|/l1. Forward
 #   Euler of ζ1 has its pole at 1 − dt·l1/δ_min: 0.55 at 250 Hz, −0.13 at 100 Hz (on
@@ -28,6 +28,8 @@ yaw_headroom: command
 altitude_priority_m: 0.1
 defaults:
   vehicle_cut: compensate
+  omega_n: 200.0
+  eta: 1.0
   l2: 2.7
   gain: {k0: 16.0, gmax: 38.0}
 altitude:

@@ -5,16 +5,17 @@ delta: {delta0: 1.0, beta: 0.5, delta_min: 0.02}
 # (`aggressive`: yaw RMSE 1.40 → 0.65 rad, roll and pitch within 3 %; no other scenario moves).
 yaw_headroom: reference
 defaults:
-  # Command filter ω_n = 200 rad/s (ω_n·dt = 0.8 at 250 Hz, discretised exactly; it was 100).
-  # Issue 12: after the `steps` torque gust the three attitude loops ring together at
-  # ≈ 5 Hz (31 rad/s) while the reference tilts the vehicle 0.5 rad: there the Euler
-  # kinematics turn the pitch–yaw input map by φ (W's eigenvalues 0.94 ± 0.51i at
-  # φ = θ = −0.5, a 28° phase rotation the decoupled b_i = 1/J_i do not see), and the
-  # filter's own lag at 31 rad/s, 34° at ω_n = 100, is 18° at 200. The mode now decays: in the
-  # step gusts the best gain type's yaw peak is 0.85 × `static`'s (1.04 at ω_n = 100), also
-  # on each of 24 dispersed vehicles (≤ 0.86), and 150 … 300 all give 0.85–0.86.
-  omega_n: 200.0
-  eta: 1.0
+  # Command filter: ω_n = 100 rad/s (ω_n·dt = 0.4 at 250 Hz; discretised exactly) and, since
+  # issue 12, η = 0.7 (was 1). After the `steps` torque gust the three attitude loops rang
+  # together at ≈ 5 Hz (31 rad/s) while the reference tilts the vehicle 0.5 rad: there the
+  # Euler kinematics turn the pitch–yaw input map by φ (W's eigenvalues 0.94 ± 0.51i at
+  # φ = θ = −0.5, a 28° rotation the decoupled b_i = 1/J_i do not see), on top of the
+  # filter's own lag at 31 rad/s: 34° at η = 1, 26° at η = 0.7. The mode now decays: in the
+  # step gusts the best gain type's yaw peak is 0.87 × `static`'s on `steps` (1.04 at η = 1),
+  # ≤ 0.88 on each of 24 dispersed vehicles; the command's chatter is unchanged (a faster
+  # filter, ω_n = 200 at η = 1, also works but triples it; docs/benchmarks.md).
+  omega_n: 100.0
+  eta: 0.7
   l1: 0.5
   l2: 0.5
   c: 0.5
