@@ -1,0 +1,33 @@
+"""Issue 12's targets for `tuned-ff` against the geometric controller (Lee et al.), flown in
+process with the same seeds as the bench: on `paper` attitude RMSE after the settling time
+at most 2 × the geometric law's; on `mismatch` (30 % heavier, the controllers told the nominal
+vehicle) and `aggressive` (the collective short at every tilt peak) at most 1 × on every
+channel. The two laws are independent code (gvac.law.controller and gvac.law.baselines).
+
+The scalar engine is pure Python floats and libm (no numpy transcendentals), so these
+flights, `aggressive`'s chaotic one included, are the same on every x86-64 machine with this
+libm; docs/benchmarks.md gives the same ratios over 24 dispersed vehicles (`aggressive` z: a
+median 0.87 ×, 83 % of them ≤ 1)."""
+import pytest
+
+from gvac.apps import config
+from gvac.apps.sim import simulate
+
+CH = ("z", "roll", "pitch", "yaw")
+BOUND = {"paper": (2.0, ("roll", "pitch", "yaw")), "mismatch": (1.0, CH), "aggressive": (1.0, CH)}
+
+
+def _rmse(vehicle, controller, scenario):
+    res = simulate(vehicle, config.load("controller", controller), config.load("scenario", scenario))
+    return {c: res.metrics["channels"][c]["rmse_after_settle"] for c in CH}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", sorted(BOUND))
+def test_tuned_ff_against_the_geometric_controller(vehicle, scenario):
+    bound, channels = BOUND[scenario]
+    ff, geo = _rmse(vehicle, "tuned-ff", scenario), _rmse(vehicle, "geometric", scenario)
+    ratios = {c: ff[c] / geo[c] for c in CH}
+    print(scenario, " ".join(f"{c} {ratios[c]:.3f}" for c in CH))
+    for c in channels:
+        assert ratios[c] <= bound, (scenario, c, ratios[c])
