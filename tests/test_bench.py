@@ -105,8 +105,8 @@ def test_quick_bench_findings_hold_as_numbers(quick_bench):
 
 @pytest.mark.slow
 def test_quick_bench_yaw_gust_peak_of_the_best_gain_type_is_below_static(quick_bench):
-    """Issue 12: the yaw too (1.04 × with the command filter at ω_n = 100, where the loops
-    rang after the torque gust; `tuned.yaml`)."""
+    """Issue 12: the yaw too (1.04 × with the command filter's damping at η = 1, where the
+    loops rang after the torque gust; `tuned.yaml`)."""
     r = _results(quick_bench)
     best = min(r[g, "steps", "yaw"]["peak_disturbed"] for g in GVAC_TYPES)
     assert best <= 0.9 * r["static", "steps", "yaw"]["peak_disturbed"]

@@ -34,6 +34,7 @@ def test_every_preset_loads(kind):
     ("controller", {"feedforward": "lqr"}, r"bad\.yaml: top level: feedforward must be one of none, rigid_body, got 'lqr'"),
     ("controller", {"yaw": {"vehicle_cut": "maybe"}}, r"bad\.yaml: yaw: vehicle_cut must be one of .*got 'maybe'"),
     ("controller", {"nominal_dt_s": 0.004}, r"bad\.yaml: nominal_dt_s: unknown key"),
+    ("controller", {"altitude_priority_m": 0.0}, r"bad\.yaml: altitude_priority_m: must be > 0.0 m, got 0"),
     ("controller", {"delay_compensation": "soon"}, r"delay_compensation: expected a number or one of auto, off, got 'soon'"),
     ("controller", {"delay_compensation": -0.01}, r"delay_compensation: must be >= 0.0 s"),
     ("controller", {"kind": "pid", "delay_compensation": 2.0}, r"delay_compensation: must be <= 1.0 s"),

@@ -36,7 +36,7 @@ def test_thrust_ceiling_leaves_the_mixer_the_yaw_asked(vehicle):
 @pytest.mark.slow
 def test_yaw_headroom_wins_yaw_on_aggressive_and_changes_nothing_where_thrust_is_free(vehicle):
     """`aggressive` (the collective at its limit at each tilt peak): `tuned`'s yaw RMSE after
-    10 s at most PID's (0.85 rad; 1.40 without the headroom) with roll and pitch within 10 %
+    10 s at most PID's (0.85 rad; 0.40 with the headroom, 1.39 without) with roll and pitch within 10 %
     of the law without it; on `paper` and `mismatch` (the collective at its limit only in the
     climb from the ground, before the settling time) every channel within 1 % of it."""
     tuned = config.load("controller", "tuned")
@@ -104,6 +104,14 @@ def test_priority_floor_moves_from_the_headroom_floor_to_the_altitude_thrust_bet
     assert priority_floor(20.0, 15.0, 3.0, 0.1) == 20.0         # the altitude asks less
     assert priority_floor(20.0, 30.0, 3.0, math.inf) == 20.0
     assert priority_floor(20.0, math.nan, 3.0, 0.1) == 20.0
+    assert priority_floor(20.0, 30.0, math.nan, 0.1) == 20.0
+
+
+def test_a_priority_that_is_not_positive_is_refused():
+    ff = config.load("controller", "tuned-ff")
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(ValueError, match="altitude_priority_m must be > 0"):
+            dataclasses.replace(ff, altitude_priority_m=bad)
 
 
 def _thrust_after(params, vehicle, low_m, yaw_error=0.3):
@@ -125,8 +133,10 @@ def test_altitude_priority_takes_the_thrust_back_from_yaw_when_the_vehicle_is_lo
     """`tuned-ff` (altitude_priority_m 0.1), level, yaw torque at its limit (headroom 16 N),
     the vehicle ``low_m`` below its altitude reference, against two other paths on the same
     state: the law without the priority (the headroom's floor, the weight at this tilt) and
-    the law without any headroom (the altitude's own thrust). 5 cm low: the first; 30 cm low:
-    the second; 15 cm low: their mean (half way between h and 2h)."""
+    the law without any headroom (the altitude's own thrust, here T_max: 5–30 cm low from
+    rest, the altitude asks for several times T_max). 5 cm low: the first; 30 cm low: the
+    second; 15 cm low: their mean (half way between h and 2h). A thrust between the floor and
+    T_max is `priority_floor`'s own test above."""
     ff = config.load("controller", "tuned-ff")
     assert ff.altitude_priority_m == 0.1
     m = vehicle_model(vehicle)
@@ -139,3 +149,48 @@ def test_altitude_priority_takes_the_thrust_back_from_yaw_when_the_vehicle_is_lo
     assert with_prio == pytest.approx(headroom + share * (altitude - headroom), rel=1e-12)
     if share == 1.0:
         assert yaw_delivered(vehicle, with_prio, m.torque_max_nm[2]) < m.torque_max_nm[2]   # yaw gave way
+
+
+def test_the_batch_priority_is_the_scalar_one_step_by_step(vehicle):
+    """Both headroom kinds with h finite and ∞ in one batch (`tuned-ff`, its h at ∞ and at
+    5 cm, `tuned` with h = 0.1 m), 25 steps of random states 0–0.5 m below the reference,
+    climbing and sinking, tilted: ``BatchGvac``'s thrust is ``QuadrotorController``'s (to
+    1e-9 N: numpy's exp in the fuzzy norm may differ from libm's by an ulp); the priority's
+    share was strictly between 0 and 1 and the thrust strictly between the weight and T_max
+    in some of those steps, so the blend itself was compared."""
+    import numpy as np
+    from flight_common.types import VehicleState
+    from gvac.apps.scenario import reference_at
+    from gvac.law.batch import BatchGvac
+    from gvac.law.controller import QuadrotorController
+    ff, tuned = config.load("controller", "tuned-ff"), config.load("controller", "tuned")
+    kinds = [ff, dataclasses.replace(ff, altitude_priority_m=math.inf),
+             dataclasses.replace(ff, altitude_priority_m=0.05), tuned,
+             dataclasses.replace(tuned, altitude_priority_m=0.1)]
+    n = 40
+    params = [kinds[i % len(kinds)] for i in range(n)]
+    m = vehicle_model(vehicle)
+    batch = BatchGvac(params, [m] * n)
+    scalar = [QuadrotorController(p, m) for p in params]
+    rng = np.random.default_rng(12)
+    ref_p = config.load("scenario", "paper").reference
+    blended = 0
+    for k in range(25):
+        t = 0.004 * k
+        ref = reference_at(ref_p, t)
+        low = rng.uniform(0.0, 0.5, n)
+        p = np.vstack((np.zeros(n), np.zeros(n), -(ref.altitude_m - low)))
+        v = np.vstack((rng.normal(0, 0.3, (2, n)), rng.normal(0.0, 1.5, n)))
+        w = rng.normal(0.0, 1.0, (3, n))
+        q = rng.normal(0.0, 0.15, (4, n))
+        q[0] += 1.0
+        q /= np.linalg.norm(q, axis=0)
+        got = batch.update(t, p, v, q, w, ref)[0].thrust_n
+        want = [law.update(VehicleState(t, tuple(p[:, i]), tuple(v[:, i]), tuple(q[:, i]), tuple(w[:, i])),
+                           ref)[0].thrust_n for i, law in enumerate(scalar)]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9, err_msg=f"step {k}")
+        h = np.array([pp.altitude_priority_m for pp in params])
+        mid = np.isfinite(h) & (low > h) & (low < 2 * h)
+        blended += int((mid & (got > m.mass_kg * m.gravity_mps2 + 0.1) & (got < m.thrust_max_n - 0.1)).sum())
+    print("blended", blended)
+    assert blended > 0

@@ -215,9 +215,8 @@ class BatchGvac:
                 floor = np.where(self.headroom_cmd, np.minimum(self.weight / cc, u_max[0]), floor)
             if self.any_priority:             # priority_floor: toward the altitude's thrust when low
                 fin = np.isfinite(self.priority)
-                low = xd[0] - x1[0]
-                share = np.where(fin, np.minimum(np.maximum(low / np.where(fin, self.priority, 1.0) - 1.0,
-                                                            0.0), 1.0), 0.0)
+                x = (xd[0] - x1[0]) / np.where(fin, self.priority, 1.0) - 1.0
+                share = np.where(fin & (x > 0.0), np.minimum(x, 1.0), 0.0)     # NaN: 0, as the scalar
                 want = np.minimum(u[0], u_max[0])
                 floor = np.where(want > floor, floor + share * (want - floor), floor)
             top = np.where(self.headroom, np.maximum(u_max[0] - self.span_half * np.minimum(

@@ -26,7 +26,8 @@ _NO_EXCESS = (0.0, 0.0, 0.0, 0.0)
 @dataclass(frozen=True)
 class Reference:
     """Altitude Z (up) [m] and ZYX Euler angles [rad], with their rates (and accelerations,
-    which GVAC does not use; the geometric baseline does)."""
+    which GVAC's channels do not use; `yaw_headroom: reference` reads ψ̈_d, the geometric
+    baseline all of them)."""
     altitude_m: float
     altitude_rate_mps: float
     euler_rad: tuple[float, float, float]
@@ -147,10 +148,12 @@ class QuadrotorController:
         t_max = model.thrust_max_n
         tau_z = clip_control(tau[2], -tq[2], tq[2])
         if self._headroom != "none":
-            if self._headroom == "reference":     # the yaw torque the reference needs, J_z·|ψ̈_d|,
-                need, floor = min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2]), self._weight   # never
-            else:       # the one commanded now, never below the thrust that     below the weight
-                need, floor = abs(tau_z), min(self._weight / cc, t_max)    # holds the altitude at this tilt
+            if self._headroom == "reference":
+                # the yaw torque the reference needs, J_z·|ψ̈_d|; never below the weight
+                need, floor = min(j[2] * abs(ref.euler_acc_radps2[2]), tq[2]), self._weight
+            else:
+                # the one commanded now; never below the thrust that holds the altitude at this tilt
+                need, floor = abs(tau_z), min(self._weight / cc, t_max)
             floor = priority_floor(floor, min(u_z, t_max), ref.altitude_m - alt, p.altitude_priority_m)
             t_max = max(thrust_ceiling(model, need), floor)
         u_sat = (clip_control(u_z, model.thrust_min_n, t_max),

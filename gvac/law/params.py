@@ -125,12 +125,16 @@ class ControllerParams:
                                        doc="with a yaw headroom: the vehicle this far below its "
                                            "altitude reference starts taking back the thrust the "
                                            "headroom leaves to yaw, all of it at twice as far "
-                                           "(priority_floor); inf: never")
+                                           "(priority_floor); inf: never; without a yaw "
+                                           "headroom it changes nothing")
 
     def __post_init__(self):
         if self.yaw_headroom not in YAW_HEADROOMS:
             raise ValueError(f"yaw_headroom must be one of {', '.join(YAW_HEADROOMS)}, "
                              f"got {self.yaw_headroom!r}")
+        if not self.altitude_priority_m > 0.0:          # also NaN (the loader says it first)
+            raise ValueError(f"altitude_priority_m must be > 0 m (inf: off), "
+                             f"got {self.altitude_priority_m!r}")
         if self.feedforward not in FEEDFORWARDS:
             raise ValueError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, "
                              f"got {self.feedforward!r}")
@@ -164,7 +168,8 @@ def priority_floor(floor_n: float, thrust_n: float, low_m: float, priority_m: fl
     it) to 2·``priority_m`` (all of it: the headroom gives way to the altitude)."""
     if not math.isfinite(priority_m) or not thrust_n > floor_n:      # also a NaN thrust
         return floor_n
-    share = min(max(low_m / priority_m - 1.0, 0.0), 1.0)
+    x = low_m / priority_m - 1.0
+    share = min(x, 1.0) if x > 0.0 else 0.0                            # also a NaN low_m
     return floor_n + share * (thrust_n - floor_n)
 
 

@@ -17,8 +17,12 @@
 #   commands, never going below what holds the altitude at the present tilt (W/cos φ cos θ):
 #   on `mismatch` (30 % heavier) the mixer cut yaw in up to 35 % of the control steps of each
 #   yaw reversal; with it and these gains, yaw RMSE 1.39e-2 → 3.6e-4 rad (docs/benchmarks.md).
-# - Not met: `aggressive` z, 0.361 m against the geometric controller's 0.324 (a median 1.5 ×
-#   over 24 dispersed vehicles); chatter on the noisy scenarios is ~4 × the previous preset's.
+# - altitude_priority_m: 0.1 (issue 12): more than 10 cm below its altitude reference the
+#   vehicle takes back the thrust the headroom leaves to yaw, all of it at 20 cm, so that it
+#   can climb back between `aggressive`'s tilt peaks: z RMSE 0.361 → 0.267 m (the geometric
+#   controller's 0.324; a median 1.53 → 0.87 × over 24 dispersed vehicles), yaw 1.19 → 1.13
+#   rad; `mismatch` and `paper` stay within 3 cm of their reference and do not move.
+# - The price of the stiffer loops: chatter on the noisy scenarios ~4 × the previous preset's.
 # - A cut by the vehicle is compensated on the attitude channels (vehicle_cut: compensate):
 #   with the feed-forward a yaw torque the mixer gives up is also roll and pitch acceleration
 #   not delivered (W J⁻¹ Δτ); the altitude freezes its adaptation instead (the default).

@@ -11,9 +11,10 @@
 #   a = 0.03/2.263 + 0.003 = 0.01626, P = 0.15, I = 0.2 → 0.1084 s, 1.333 rad/s. Yaw:
 #   τ_max = 0.256 N·m, a = 0.04/0.256 = 0.1563, P = 0.2, I = 0.1 → 0.7813 s, 0.5 rad/s.
 #   Re-derive both for another vehicle or other MC_*RATE_* gains.
-# - the command filter's damping η = 1 (`tuned` has 0.7 since issue 12): the leads above
-#   were fitted, and the rates path measured, with it; on this path the filter feeds the
-#   rate setpoint only, and the autopilot's rate loop, not the law, closes the inner loop.
+# - the command filter's damping η = 1 (`tuned` has 0.7 since issue 12): the rates path's
+#   figures (README, docs/law.md) were measured with it and not again at 0.7; the leads'
+#   derivation above does not involve η. On this path the filter feeds the rate setpoint
+#   only, and the autopilot's rate loop, not the law, closes the inner loop.
 extends: tuned
 defaults:
   eta: 1.0

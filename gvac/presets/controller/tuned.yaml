@@ -2,7 +2,8 @@
 delta: {delta0: 1.0, beta: 0.5, delta_min: 0.02}
 # Issue 12: the altitude's thrust leaves the mixer the yaw torque the reference needs,
 # J_z·|ψ̈_d| (law.md, "yaw headroom"); it matters only where the collective is at its limit
-# (`aggressive`: yaw RMSE 1.40 → 0.65 rad, roll and pitch within 3 %; no other scenario moves).
+# (`aggressive`: yaw RMSE 1.39 → 0.40 rad, roll 3.5e-3 → 2.9e-3, pitch 2.4e-3 → 2.3e-3; measured
+# at η = 0.7; at η = 1 it was 1.40 → 0.65; no other scenario moves).
 yaw_headroom: reference
 defaults:
   # Command filter: ω_n = 100 rad/s (ω_n·dt = 0.4 at 250 Hz; discretised exactly) and, since
@@ -12,7 +13,7 @@ defaults:
   # φ = θ = −0.5, a 28° rotation the decoupled b_i = 1/J_i do not see), on top of the
   # filter's own lag at 31 rad/s: 34° at η = 1, 26° at η = 0.7. The mode now decays: in the
   # step gusts the best gain type's yaw peak is 0.87 × `static`'s on `steps` (1.04 at η = 1),
-  # ≤ 0.88 on each of 24 dispersed vehicles; the command's chatter is unchanged (a faster
+  # at most 0.881 on each of 24 dispersed vehicles; the command's chatter is unchanged (a faster
   # filter, ω_n = 200 at η = 1, also works but triples it; docs/benchmarks.md).
   omega_n: 100.0
   eta: 0.7
