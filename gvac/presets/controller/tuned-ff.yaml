@@ -21,7 +21,7 @@
 #   vehicle takes back the thrust the headroom leaves to yaw, all of it at 20 cm, so that it
 #   can climb back between `aggressive`'s tilt peaks: z RMSE 0.361 → 0.267 m (the geometric
 #   controller's 0.324; a median 1.53 → 0.87 × over 24 dispersed vehicles), yaw 1.19 → 1.13
-#   rad; `mismatch` and `paper` stay within 3 cm of their reference and do not move.
+#   rad; `mismatch` and `paper` (after 10 s at most 3.2 cm and 0.3 mm off) do not move.
 # - The price of the stiffer loops: chatter on the noisy scenarios ~4 × the previous preset's.
 # - A cut by the vehicle is compensated on the attitude channels (vehicle_cut: compensate):
 #   with the feed-forward a yaw torque the mixer gives up is also roll and pitch acceleration
