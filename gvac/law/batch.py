@@ -33,7 +33,7 @@ CUT_TOLERANCE = 1e-5          # controller.CUT_TOLERANCE
 TWO_PI = 2.0 * math.pi
 PARAM_ARRAYS = ("l1", "l2", "c", "r", "neg_l1", "neg_l2", "theta_max", "eps_max", "omega", "alpha_limit",
                 "sat_comp", "delta0", "delta_min", "cos_min", "mass", "u_min", "u_max",
-                "headroom", "headroom_cmd", "priority", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
+                "headroom", "headroom_cmd", "priority_on", "priority_div", "span_half", "weight", "u_zero", "ff", "j", "grav", "range", "cut_compensate",
                 "cut_freeze", "lead", "corner", "corner2")      # per-vehicle constants (compacted)
 
 
@@ -134,8 +134,11 @@ class BatchGvac:
         self.u_max = np.vstack([np.array([m.thrust_max_n for m in models]), tq])
         self.headroom = np.array([p.yaw_headroom != "none" for p in params])
         self.headroom_cmd = np.array([p.yaw_headroom == "command" for p in params])
-        self.priority = np.array([p.altitude_priority_m for p in params])
-        self.any_priority = bool(np.isfinite(self.priority).any())
+        priority = np.array([p.altitude_priority_m for p in params])
+        self.priority_on = np.isfinite(priority)               # ∞: off (priority_floor)
+        self.priority_div = np.where(self.priority_on, priority, 1.0)
+        self.any_headroom, self.any_headroom_cmd = bool(self.headroom.any()), bool(self.headroom_cmd.any())
+        self.any_priority = bool(self.priority_on.any())
         self.span_half = 0.5 * (self.u_max[0] - self.u_min[0])
         self.weight = np.minimum(self.mass * np.array([m.gravity_mps2 for m in models]), self.u_max[0])
         self.u_zero = np.minimum(np.maximum(0.0, self.u_min), self.u_max)
@@ -207,16 +210,15 @@ class BatchGvac:
         u_max = self.u_max
         u_sat = np.where(u > u_max, u_max, np.where(u < self.u_min, self.u_min, u))
         u_sat = np.where(np.isfinite(u), u_sat, self.u_zero)
-        if self.headroom.any():       # thrust_ceiling of J_z·|ψ̈_d| or of |τ_z| as limited (yaw_headroom)
+        if self.any_headroom:         # thrust_ceiling of J_z·|ψ̈_d| or of |τ_z| as limited (yaw_headroom)
             need = np.minimum(j[2] * abs(ref.euler_acc_radps2[2]), u_max[3])
             floor = self.weight
-            if self.headroom_cmd.any():       # |τ_z| limited, above min(W/cc, T_max)
+            if self.any_headroom_cmd:         # |τ_z| limited, above min(W/cc, T_max)
                 need = np.where(self.headroom_cmd, np.abs(u_sat[3]), need)
                 floor = np.where(self.headroom_cmd, np.minimum(self.weight / cc, u_max[0]), floor)
             if self.any_priority:             # priority_floor: toward the altitude's thrust when low
-                fin = np.isfinite(self.priority)
-                x = (xd[0] - x1[0]) / np.where(fin, self.priority, 1.0) - 1.0
-                share = np.where(fin & (x > 0.0), np.minimum(x, 1.0), 0.0)     # NaN: 0, as the scalar
+                x = (xd[0] - x1[0]) / self.priority_div - 1.0
+                share = np.where(self.priority_on & (x > 0.0), np.minimum(x, 1.0), 0.0)   # NaN: 0, as the scalar
                 want = np.minimum(u[0], u_max[0])
                 floor = np.where(want > floor, floor + share * (want - floor), floor)
             top = np.where(self.headroom, np.maximum(u_max[0] - self.span_half * np.minimum(
