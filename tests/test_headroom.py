@@ -174,6 +174,7 @@ def test_the_batch_priority_is_the_scalar_one_step_by_step(vehicle):
     scalar = [QuadrotorController(p, m) for p in params]
     rng = np.random.default_rng(12)
     ref_p = config.load("scenario", "paper").reference
+    h = np.array([pp.altitude_priority_m for pp in params])
     blended = 0
     for k in range(25):
         t = 0.004 * k
@@ -189,7 +190,6 @@ def test_the_batch_priority_is_the_scalar_one_step_by_step(vehicle):
         want = [law.update(VehicleState(t, tuple(p[:, i]), tuple(v[:, i]), tuple(q[:, i]), tuple(w[:, i])),
                            ref)[0].thrust_n for i, law in enumerate(scalar)]
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9, err_msg=f"step {k}")
-        h = np.array([pp.altitude_priority_m for pp in params])
         mid = np.isfinite(h) & (low > h) & (low < 2 * h)
         blended += int((mid & (got > m.mass_kg * m.gravity_mps2 + 0.1) & (got < m.thrust_max_n - 0.1)).sum())
     print("blended", blended)
