@@ -21,7 +21,7 @@ from gvac.offboard.machine import (
     EXIT_CODES, TRANSITIONS, Event, Machine, Phase, TransitionError, mermaid, parse_mermaid)
 from gvac.offboard.node import OffboardNode, OffboardOptions
 from gvac.offboard.sequences import Px4Sequence
-from gvac.offboard.supervise import IMPLAUSIBLE_RUN, LawWatch, RateMeter, needed_rate_hz
+from gvac.offboard.supervise import HEARTBEAT_FLOWING, IMPLAUSIBLE_RUN, LawWatch, LinkWatch, RateMeter, needed_rate_hz
 from offboard_fake import (
     DURATION_S, GUIDED, LAND, FakeAutopilot, FakeClock, FakeLink, OtherSource, arm_hook, dead_law, events, poisoned_law, finite, fly,
     chain, make, scenario, when)
@@ -221,7 +221,7 @@ def test_a_lower_control_rate_flies_at_the_rate_the_autopilot_gives(tmp_path):
 # ---------------------------------------------------------------- faults in every phase
 # the faults, and how each phase is held long enough to be hit in it
 FAULTS = {"stale": (E.STALE, lambda ap: setattr(ap, "telemetry", False)),
-          "link": (E.LINK_LOST, lambda ap: setattr(ap, "heartbeats", False)),
+          "link": (E.LINK_LOST, lambda ap: ap.__dict__.update(heartbeats=False, telemetry=False)),
           "reboot": (E.REBOOTED, lambda ap: ap.reboot())}
 HOLD = {P.STREAMS: (False, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL), P.PRESTREAM: (False, None),
         P.MODE_REQUESTED: (False, mavlink.MAV_CMD_DO_SET_MODE),
@@ -264,12 +264,48 @@ def test_a_fault_in_any_phase_stops_commanding(tmp_path, phase, fault):
     t_fault = node.clock()
     if fault == "stale":           # 0.5 s without a state (the autopilot's clock runs in real time)
         assert "telemetry stale for 0.5" in why
-    elif fault == "link":          # 0.3 s without a HEARTBEAT (three missed at 10 Hz), judged at
+    elif fault == "link":          # 0.3 s of silence, no HEARTBEAT (three missed at 10 Hz), judged at
         silent = float(re.search(r"for ([0-9.]+) s", why).group(1))   # the next idle turn (≤ 0.1 s)
         assert why.startswith("no HEARTBEAT from the autopilot") and 0.3 <= silent <= 0.45
     else:
         assert "rebooted" in why or "disarmed during the flight" in why
     assert len(ap.setpoints) == n and node.clock() == t_fault      # nothing after the stop
+
+
+def test_heartbeats_are_judged_lost_at_3_s_on_a_silent_link_and_at_9_s_while_telemetry_flows():
+    """MAVSDK's 3 s on a link gone quiet; three times that while the vehicle's telemetry still
+    arrives (a lossy link misses three 1 Hz heartbeats in a row once in 125 windows at 20 %)."""
+    clock = FakeClock()
+    watch = LinkWatch(0.5, 3.0, clock)
+    watch.heartbeat.heard()
+    for ms in range(0, 9001, 4):                 # telemetry at 250 Hz, no HEARTBEAT after t = 0
+        clock.t = ms / 1000
+        watch.telemetry.heard()
+        assert (watch.link_lost() is not None) == (clock.t > 3.0 * HEARTBEAT_FLOWING), clock.t
+    clock.t = 9.01
+    assert "9.0 s while its telemetry still arrives" in watch.link_lost()
+    quiet = LinkWatch(0.5, 3.0, clock)
+    clock.t = 0.0
+    quiet.heartbeat.heard()
+    quiet.telemetry.heard()
+    clock.t = 3.0
+    assert quiet.link_lost() is None
+    clock.t = 3.01                                # telemetry as quiet as the heartbeats: lost
+    assert quiet.link_lost().startswith("no HEARTBEAT from the autopilot for 3.0 s (link lost")
+
+
+def test_a_lossy_links_missed_heartbeats_do_not_end_a_flight_whose_telemetry_flows(tmp_path):
+    """Heartbeats at 10 Hz of which four in five are lost (0.5 s gaps, beyond the 0.3 s limit of
+    a quiet link, within its 0.9 s while telemetry flows): the flight is flown to the end."""
+    node, ap = make(tmp_path, heartbeat_lost_s=0.3)
+    ap.hb_period_ms = 100
+
+    def lossy(a, ms):
+        a.heartbeats = (ms // 100) % 5 == 0
+    ap.on_tick = lossy
+    code, res = fly(node)
+    assert code == 0, res
+    assert events(node) == PX4_FLIGHT
 
 
 def test_ten_implausible_samples_in_a_row_are_stale_telemetry(tmp_path):

@@ -127,10 +127,11 @@ def test_a_vehicle_taken_over_in_the_air_is_not_left_for_a_second_source(tmp_pat
 
 
 def test_a_second_sources_heartbeats_do_not_keep_the_link_alive(tmp_path):
-    """The autopilot's HEARTBEATs stop in flight; the twin's go on every 50 ms: the link is
+    """The autopilot's HEARTBEATs stop in flight (its telemetry flows on, so the link is judged
+    lost after 3 × 0.08 s, within the 0.4 s flight); the twin's go on every 50 ms: the link is
     lost all the same (exit 3). The same heartbeats from the vehicle's own address keep it."""
     for addr, expect in ((TWIN_ADDR, 3), (AUTOPILOT_ADDR, 0)):
-        node, ap = make(tmp_path, heartbeat_lost_s=0.2)
+        node, ap = make(tmp_path, heartbeat_lost_s=0.08)
         ap.hb_period_ms = 50
 
         def stop_heartbeats(a, addr=addr):     # the autopilot's own HEARTBEAT, sent by another

@@ -3,8 +3,9 @@ injected clock, so that they are tested without sockets or the wall clock):
 
 - ``LinkWatch``: stale telemetry (no new state for ``stale_timeout_s``, ×3 in lockstep; or
   ``IMPLAUSIBLE_RUN`` samples in a row refused as physically implausible by the state
-  assembler), a lost HEARTBEAT (none for ``heartbeat_lost_s``: PX4 and ArduCopter send one
-  each second), and an autopilot that rebooted (``RebootWatch``: its telemetry clock went
+  assembler), a lost HEARTBEAT (none for ``heartbeat_lost_s`` while the vehicle's telemetry is
+  quiet too, or for ``HEARTBEAT_FLOWING`` times that while it still flows: PX4 and ArduCopter
+  send one each second; see ``LinkWatch.link_lost``), and an autopilot that rebooted (``RebootWatch``: its telemetry clock went
   back by more than ``REBOOT_BACK_MS``, confirmed by ``REBOOT_CONFIRM`` samples);
 - ``RateMeter``: the state samples per second of telemetry time received during the pre-stream;
   ``needed_rate_hz``: what the controller needs (the rule below);
@@ -32,7 +33,8 @@ IMPLAUSIBLE_RUN = 10        # implausible samples in a row: stale telemetry (iss
 LAW_DEAD_S = 0.1            # non-finite law command this long [s of telemetry]: land
 REBOOT_BACK_MS = 1000       # telemetry stamps this far back …
 REBOOT_CONFIRM = 3          # … in this many samples in a row: the autopilot booted again
-HEARTBEAT_LOST_S = 3.0      # three missed 1 Hz heartbeats
+HEARTBEAT_LOST_S = 3.0      # three missed 1 Hz heartbeats (MAVSDK's connection timeout) …
+HEARTBEAT_FLOWING = 3.0     # … or this many times as many while the vehicle's telemetry flows
 LOCKSTEP_PATIENCE = 3.0     # lockstep: the plant waits for us, then falls back to real time
 
 
@@ -63,8 +65,19 @@ class LinkWatch:
                 "stopped commanding; the autopilot's failsafe takes over")
 
     def link_lost(self) -> str | None:
-        if self.heartbeat.lost():
-            return (f"no HEARTBEAT from the autopilot for {self.heartbeat.silence_s():.1f} s (link lost "
+        """No HEARTBEAT from the vehicle for ``heartbeat_lost_s`` (3 s, MAVSDK's rule) while its
+        telemetry is as quiet; while its telemetry still flows, for ``HEARTBEAT_FLOWING`` times
+        that (9 s). A link that drops one datagram in five loses three 1 Hz heartbeats in a row
+        in one 3 s window of 125 (0.2³), and a real-time flight of 30 s then ended with its
+        telemetry arriving at 125 Hz; nine in a row is one window in 2·10⁶. Telemetry counts
+        only from the vehicle's own source (the source lock), so a rival's stream keeps
+        nothing alive, and a silent link is still judged at 3 s."""
+        silent = self.heartbeat.silence_s()
+        flowing = self.telemetry.silence_s() <= self.heartbeat.timeout_s
+        limit = self.heartbeat.timeout_s * (HEARTBEAT_FLOWING if flowing else 1.0)
+        if self.heartbeat.last_heard is not None and silent > limit:
+            still = " while its telemetry still arrives" if flowing else ""
+            return (f"no HEARTBEAT from the autopilot for {silent:.1f} s{still} (link lost "
                     "or the autopilot rebooting): stopped commanding; its failsafe takes over")
         return None
 
