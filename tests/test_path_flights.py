@@ -88,3 +88,30 @@ def test_a_figure8_in_lockstep_is_the_in_process_flight(tmp_path, autopilot, out
     for row in log[log[:, COL["t"]] >= 3.0][::100]:
         p = path.at(row[COL["t"]]).p_ned_m
         assert [row[COL[c]] for c in ("ref_north_m", "ref_east_m", "ref_down_m")] == pytest.approx(p, abs=1e-8)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot, output, controller, impair", [
+    ("px4", "torque", "tuned", "loss=0.1,jitter=10ms,seed=3"),
+    ("px4", "rates", "tuned-rates", "loss=0.1,jitter=10ms,seed=3"),
+    ("ardupilot", "rates", "tuned-ardupilot", None)])
+def test_a_figure8_in_real_time_is_within_twice_the_in_process_flight(tmp_path, autopilot, output, controller,
+                                                                      impair):
+    """In real time, PX4 through 10 % loss and 0–10 ms jitter each way; ArduPilot over its TCP
+    link as it is (the impairment layer is a datagram proxy: TCP does not lose, it delays and
+    resends, which the proxy does not model): the 3-D RMSE within 2 × the in-process twin's.
+    Measured on a loaded 2-core machine: 3.79e-3 (torque), 3.79e-3 (rates), 3.46e-3 m
+    (ArduPilot) against 3.41e-3, 3.40e-3, 3.43e-3 m in process (1.11 ×, 1.12 ×, 1.01 ×)."""
+    scen = tmp_path / "f8.yaml"
+    scen.write_text(SHORT)
+    out = tmp_path / "o"
+    link = ["--impair", impair] if impair else []
+    r = gvac("fly", "--realtime", "--autopilot", autopilot, "--output", output, "--controller", controller,
+             *link, "--scenario", str(scen), "--port", "0", "--out", str(out), timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    ref = simulate(config.load("vehicle", "default"), config.load("controller", controller),
+                   config.load("scenario", str(scen)), output=output,
+                   autopilot=autopilot).metrics["position"]["rmse_after_settle_m"]["3d"]
+    wire = _flight_rmse(out)
+    print(f"{autopilot} {output} real time ({impair}): 3-D RMSE {wire:.4e} m, in process {ref:.4e} m")
+    assert wire <= 2.0 * ref
