@@ -20,8 +20,10 @@ targets, reduced to what this vehicle needs (docs/ardupilot.md says what is left
 - GUID_TIMEOUT: no target for that long, and the vehicle levels (identity attitude target,
   as ModeGuided's attitude_quat.initialise()), rates zero, climb rate zero, in GUIDED.
 Armed in GUIDED on the ground before a take-off or a target, the rotors idle (ArduCopter's
-ground idle). The other modes (hold, take-off, land, RTL) fly the PX4 personality's position
-cascade.
+ground idle). GUIDED's position, velocity and acceleration targets (``ardu_guided``) fly
+ArduCopter's position controller (``ardu_guided_control``), then this attitude controller with
+the throttle as thrust (``fly_target``). The other modes (hold, take-off, land, RTL, and
+GUIDED before any target) fly the PX4 personality's position cascade.
 """
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ from dataclasses import replace
 from flight_common import frames
 from flight_common.px4_loops import Px4Gains, RateController
 
+from sitl_plant.autopilot.ardu_guided import timed_out
+from sitl_plant.autopilot.ardu_guided_control import ArduPosControl
 from sitl_plant.autopilot.ardupilot import ArduTarget
 from sitl_plant.autopilot.commander import OFFBOARD
 from sitl_plant.autopilot.onboard import OnboardLoops
@@ -116,9 +120,37 @@ class ArduOnboard(OnboardLoops):
     def __init__(self, plant, gains: Px4Gains, commander):
         super().__init__(plant, gains, commander)
         self.att = ArduAttitudeControl(commander, plant.vehicle)
+        self.pos = ArduPosControl(plant.vehicle.hover_thrust_fraction)
+        self._session = commander.guided_sessions
+        self.guided_ref = self.guided_out = None      # the target flown, and what the cascade made of it
+
+    def fly_target(self) -> None:
+        """GUIDED's position/velocity/acceleration target through AC_PosControl, then the
+        attitude controller with the throttle as thrust (boosted); after GUID_TIMEOUT without
+        a new target its velocity and acceleration are zeroed (brake and hold)."""
+        c, p = self.commander, self.plant
+        self._sync()
+        s = p.true_state()
+        if c.guided_sessions != self._session:
+            self._session = c.guided_sessions
+            self.pos.reset(s)
+        ref = c.guided_target
+        if p.t - c.guided_target_t > c.ardu.guid_timeout_s:
+            ref = timed_out(ref)
+        out = self.pos.update(c.ardu, s, ref, p.dt)
+        t = ArduTarget(p.t, out.q_ned_frd, (0.0, 0.0, out.yaw_rate_radps), out.throttle, True)
+        thrust, torque, rates = self.att.run(t, s.q_ned_frd, s.omega_frd_radps, s.v_ned_mps, p.dt, p.landed)
+        p.command_wrench(thrust, torque)
+        self.applied_thrust, self.applied_rates, self.applied_q = thrust, rates, self.att.target
+        self._mixed = None
+        self.guided_ref, self.guided_out = ref, out
 
     def control(self, setpoint) -> None:
         c, p = self.commander, self.plant
+        if c.flies_target:
+            self.fly_target()
+            return
+        self.guided_ref = self.guided_out = None
         if c.armed and c.offboard and isinstance(setpoint, ArduTarget):
             self._sync()
             if c.setpoint_rx_t is not None and p.t - c.setpoint_rx_t > c.ardu.guid_timeout_s:

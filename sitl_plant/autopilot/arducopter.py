@@ -8,6 +8,15 @@ SITL on the wire, as ``sim_vehicle.py`` starts it (docs/ardupilot.md).
   names (integers C-cast);
 - SET_ATTITUDE_TARGET decoded as ArduCopter reads it (``ardupilot.decode_target``; no
   SET_ACTUATOR_CONTROL_TARGET); a target dropped as invalid leaves angle control;
+- in GUIDED (and only there: elsewhere ignored, counted ``setpoints_ignored``)
+  SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT as ArduCopter takes them (``ardu_guided``),
+  flown by AC_PosControl (``ardu_guided_control``); the decoded target reaches the commander
+  through ``pending_target`` with the intake's ``setpoint_received``; a combination ArduCopter
+  does not take stops the vehicle (``guided_stop``) and is counted ``setpoints_refused``; they
+  count ``setpoints_not_offboard``, since ArduCopter's own controller flies them (no lockstep
+  stream: a client that sends a position once is flown in real time);
+  MAV_CMD_DO_REPOSITION and the guided MISSION_ITEM(_INT) (current 2 / 3), POSITION_TARGET_*
+  and EKF_STATUS_REPORT (``ardu_guided_wire``);
 - lockstep only while GUIDED flies attitude targets, or waits armed on the ground for the
   first one (``ArduCommander.awaiting_target``); its own modes (take-off, hold, land) run in
   real time, as ArduPilot's SITL, since no setpoint answers their samples. The wait at ground
@@ -24,27 +33,38 @@ SITL on the wire, as ``sim_vehicle.py`` starts it (docs/ardupilot.md).
 from __future__ import annotations
 
 import sitl_plant.autopilot.ardupilot as ardupilot
+from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
 
+from sitl_plant.autopilot import ardu_guided, ardu_guided_wire as wire
 from sitl_plant.autopilot.ardu_loops import ArduOnboard
 from sitl_plant.autopilot.endpoint import TcpEndpoint
-from sitl_plant.autopilot.intake import Intake
+from sitl_plant.autopilot.gcs import GroundProtocols
+from sitl_plant.autopilot.intake import IgnoredSetpoint, Intake
 from sitl_plant.autopilot.missions import ARDUPILOT_RULES
 from sitl_plant.autopilot.params import Params
 from sitl_plant.autopilot.personality import Personality
 from sitl_plant.autopilot.streams import GCS_STREAMS, OFFBOARD_STREAMS, set_interval
 
 _M = mavlink
+_PTGI, _EKF = _M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, wire.EKF_STATUS_REPORT_ID
 # ArduCopter's stream groups (GCS_Mavlink.cpp's STREAM_* lists), of the messages sent here
 DATA_STREAMS = {
-    _M.MAV_DATA_STREAM_EXTENDED_STATUS: (_M.MAVLINK_MSG_ID_SYS_STATUS, _M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    _M.MAV_DATA_STREAM_EXTENDED_STATUS: (_M.MAVLINK_MSG_ID_SYS_STATUS, _M.MAVLINK_MSG_ID_GPS_RAW_INT, _PTGI),
     _M.MAV_DATA_STREAM_POSITION: (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     _M.MAV_DATA_STREAM_RC_CHANNELS: (_M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     _M.MAV_DATA_STREAM_EXTRA1: (_M.MAVLINK_MSG_ID_ATTITUDE,),
     _M.MAV_DATA_STREAM_EXTRA2: (_M.MAVLINK_MSG_ID_VFR_HUD,),
-    _M.MAV_DATA_STREAM_EXTRA3: (_M.MAVLINK_MSG_ID_BATTERY_STATUS, _M.MAVLINK_MSG_ID_SYSTEM_TIME),
+    _M.MAV_DATA_STREAM_EXTRA3: (_M.MAVLINK_MSG_ID_BATTERY_STATUS, _M.MAVLINK_MSG_ID_SYSTEM_TIME, _EKF),
     _M.MAV_DATA_STREAM_RAW_SENSORS: (),
 }
+
+
+OWN_STREAMS = frozenset({_PTGI, _EKF})
+# EKF_STATUS_REPORT and POSITION_TARGET_GLOBAL_INT at 1 Hz on the ground-station links (a GCS
+# or a client waiting for the EKF reads them); on request on the offboard link (gvac offboard
+# speaks the common dialect: an ardupilotmega id would be an unknown message to it)
+GCS_OWN_RATES = {_PTGI: 1.0, _EKF: 1.0}
 
 
 def request_data_stream(gp, link, msg) -> bool:
@@ -58,14 +78,34 @@ def request_data_stream(gp, link, msg) -> bool:
            else DATA_STREAMS.get(msg.req_stream_id, ()))
     us = 1e6 / msg.req_message_rate if msg.start_stop and msg.req_message_rate > 0 else -1.0
     for mid in ids:
-        set_interval(link.schedule, mid, us, gp.phys_hz, gp.steps())
+        if mid in OWN_STREAMS:               # this personality's own: not in streams.STREAMABLE
+            link.schedule.set_rate(mid, 1e6 / us if us > 0 else 0.0, gp.steps())
+        else:
+            set_interval(link.schedule, mid, us, gp.phys_hz, gp.steps())
     return True
+
+
+def _in_guided(commander, decode):
+    """A position-target decoder taken only in GUIDED (elsewhere ignored without a word, as
+    ArduCopter's ``in_guided_mode()`` check); the target waits in ``pending_target`` for the
+    server's ``setpoint_received``; a GuidedStop holds the vehicle where it is."""
+    def take(msg):
+        commander.pending_target = None
+        if commander.ardu_mode != ardupilot.GUIDED:
+            raise IgnoredSetpoint(f"{msg.get_type()} outside GUIDED")
+        try:
+            commander.pending_target = decode(msg)
+        except ardu_guided.GuidedStop:
+            commander.guided_stop()
+            raise
+        return commander.pending_target
+    return take
 
 
 class ArduCopterPersonality(Personality):
     name = "ardupilot"
     offboard_streams = OFFBOARD_STREAMS
-    gcs_streams = GCS_STREAMS
+    gcs_streams = {**GCS_STREAMS, **GCS_OWN_RATES}
     mission_rules = ARDUPILOT_RULES       # item 0: home, as ArduPilot's mission always has it
 
     def links(self, options, ids: tuple, stamps: dict) -> list:
@@ -73,7 +113,8 @@ class ArduCopterPersonality(Personality):
                 TcpEndpoint("serial0", options.serial0_port, self.gcs_streams, *ids, 1, stamps)]
 
     def commander(self, settings, hooks: dict):
-        return ardupilot.ArduCommander(settings, ardupilot.ArduSettings(), **hooks)
+        self._commander = ardupilot.ArduCommander(settings, ardupilot.ArduSettings(), **hooks)
+        return self._commander
 
     def onboard(self, plant, gains, commander):
         return ArduOnboard(plant, gains, commander)
@@ -82,9 +123,19 @@ class ArduCopterPersonality(Personality):
         return Params(ardupilot.param_defs(commander, system_id), c_cast=True)
 
     def intake(self, counters, options, limits, commander):
-        decode = lambda msg: ardupilot.decode_target(msg, commander.ardu)   # noqa: E731
+        def attitude(msg):
+            commander.pending_target = None
+            return ardupilot.decode_target(msg, commander.ardu)
+
+        def local(msg):
+            s = commander.where()
+            return ardu_guided.decode_local_ned(msg, s.p_ned_m, frames.quat_to_euler(s.q_ned_frd)[2])
+
+        targets = {"SET_POSITION_TARGET_LOCAL_NED": _in_guided(commander, local),
+                   "SET_POSITION_TARGET_GLOBAL_INT": _in_guided(
+                       commander, lambda msg: ardu_guided.decode_global_int(msg, options.home))}
         return Intake(counters, options.system_id, options.component_id, limits,
-                      attitude_target=decode, torque_setpoint=False)
+                      attitude_target=attitude, torque_setpoint=False, position_targets=targets)
 
     def heartbeat(self, mav, commander):
         return ardupilot.heartbeat(mav, commander)
@@ -92,13 +143,25 @@ class ArduCopterPersonality(Personality):
     def autopilot_version(self, mav):
         return ardupilot.autopilot_version(mav)
 
+    def telemetry_encoders(self, telemetry) -> dict:
+        c, t_ms = self._commander, telemetry._t_ms
+        return {_PTGI: lambda mav: wire.position_target_global_int(mav, t_ms(), c, telemetry),
+                _M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: lambda mav: wire.position_target_local_ned(
+                    mav, t_ms(), c, telemetry.onboard),
+                _EKF: wire.ekf_status_report}
+
+    def command_handlers(self, server, link, msg) -> dict:
+        home = server.opt.home
+        return {_M.MAV_CMD_DO_REPOSITION: lambda p: wire.reposition(server.commander, msg, p, home)}
+
     def set_mode_message(self, commander, msg) -> int:
         if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mavlink.MAV_RESULT_UNSUPPORTED
         return commander.change_mode(int(msg.custom_mode))
 
     def gcs_handlers(self) -> dict:
-        return {"REQUEST_DATA_STREAM": request_data_stream}
+        guided = wire.mission_item_handler(self._commander, GroundProtocols.mission)
+        return {"REQUEST_DATA_STREAM": request_data_stream, "MISSION_ITEM": guided, "MISSION_ITEM_INT": guided}
 
     def describe(self, links: list, options) -> str:
         return (f"ArduCopter; offboard link tcp 127.0.0.1:{links[0].local_port()} (SERIAL1), "

@@ -13,7 +13,11 @@ What differs from the PX4 personality, and lives here:
   (|‖q‖² − 1| ≥ 1e-3, Quaternion::is_unit_length) or an ignored thrust drops the message;
   body rates count only with all three given (else only the yaw rate);
 - parameters under ArduPilot's names, integers C-cast (the value as a float; AUTOPILOT_VERSION
-  advertises PARAM_ENCODE_C_CAST).
+  advertises PARAM_ENCODE_C_CAST, with MAVLINK2, COMMAND_INT, SET_ATTITUDE_TARGET,
+  SET_POSITION_TARGET_LOCAL_NED and _GLOBAL_INT (GUIDED targets: ``ardu_guided``) and
+  MISSION_INT (missions stored, the guided MISSION_ITEM_INT goto));
+- GUIDED position/velocity/acceleration targets held by the commander (``guided_target``,
+  ``set_guided_target``, ``guided_stop``), flown by ``ardu_loops.ArduOnboard.fly_target``.
 The loops that fly those targets are in ``ardu_loops``.
 """
 from __future__ import annotations
@@ -22,9 +26,11 @@ import math
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
+from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import InvalidMessage
 
+from sitl_plant.autopilot.ardu_guided import hold_at
 from sitl_plant.autopilot.commander import LAND, LOITER, OFFBOARD, TAKEOFF, Commander, InvalidCommand, rtl_step
 from sitl_plant.autopilot.params import INT8, INT16, INT32, REAL32, ParamDef
 
@@ -67,6 +73,20 @@ class ArduSettings:
     velz_i: float = 1.0                 # the vertical velocity integrator here [1/s²]
     fs_gcs_enable: int = 0              # FS_GCS_ENABLE (0 off, 1 RTL, 5 LAND)
     fs_gcs_timeout_s: float = 5.0       # FS_GCS_TIMEOUT
+    # AC_PosControl (GUIDED position, velocity and acceleration targets: ardu_guided_control)
+    posxy_p: float = 1.0                # PSC_POSXY_P [1/s]
+    velxy_p: float = 2.0                # PSC_VELXY_P [1/s]
+    velxy_i: float = 1.0                # PSC_VELXY_I [1/s²]
+    velxy_d: float = 0.5                # PSC_VELXY_D
+    velxy_imax_mps2: float = 10.0       # PSC_VELXY_IMAX 1000 cm/s²
+    posz_p: float = 1.0                 # PSC_POSZ_P [1/s]
+    accz_p: float = 0.5                 # PSC_ACCZ_P [‰ throttle per cm/s²]
+    accz_i: float = 1.0                 # PSC_ACCZ_I
+    accz_imax: float = 0.8              # PSC_ACCZ_IMAX 800 ‰
+    wpnav_speed_mps: float = 10.0       # WPNAV_SPEED 1000 cm/s
+    wpnav_accel_mps2: float = 2.5       # WPNAV_ACCEL 250 cm/s²
+    wpnav_accel_z_mps2: float = 1.0     # WPNAV_ACCEL_Z 100 cm/s²
+    angle_max_rad: float = math.radians(30.0)   # ANGLE_MAX 3000 cdeg
 
 
 class ArduTarget(NamedTuple):
@@ -124,6 +144,13 @@ class ArduCommander(Commander):
         self.armed_at: float | None = None
         self.took_off = False               # MAV_CMD_NAV_TAKEOFF accepted since arming
         self.peer_heartbeat_t: float | None = None
+        # GUIDED's position/velocity/acceleration target (ardu_guided: NaN = not set), when it
+        # came, the one decoded for the setpoint_received that follows (the intake's), and the
+        # sessions of targets (the loops start their controller afresh at each)
+        self.guided_target = None
+        self.guided_target_t: float | None = None
+        self.pending_target = None
+        self.guided_sessions = 0
 
     @property
     def offboard(self) -> bool:
@@ -140,12 +167,43 @@ class ArduCommander(Commander):
     def mode_name(self) -> str:
         return MODE_NAMES.get(self.ardu_mode, str(self.ardu_mode))
 
+    @property
+    def flies_target(self) -> bool:
+        """GUIDED flies a position/velocity/acceleration target now (armed, not on the ground
+        before a take-off: there ArduCopter keeps the motors at ground idle)."""
+        return (self.armed and self.ardu_mode == GUIDED and self.guided_target is not None
+                and self.mode == OFFBOARD and not self.angle_mode and not self.awaiting_target)
+
     def setpoint_received(self) -> None:
         super().setpoint_received()
+        target, self.pending_target = self.pending_target, None
+        if target is not None:                  # a position target (the intake decoded it)
+            self.set_guided_target(target)
+            return
         if self.ardu_mode in GUIDED_MODES and self.armed and not self.angle_mode:
             self.angle_mode = True
+            self.guided_target = None
             self.mode = OFFBOARD
             self.mode_count += 1
+
+    def set_guided_target(self, ref) -> bool:
+        """A GUIDED target (a FlatReference, NaN = not set; ModeGuided's set_destination,
+        set_velaccel, …): flown from now on, a take-off under way ends (False: not in GUIDED)."""
+        if self.ardu_mode != GUIDED:
+            return False
+        if self.guided_target is None or self.angle_mode:
+            self.guided_sessions += 1
+        self.guided_target, self.guided_target_t = ref, self.now()
+        self.angle_mode = False
+        if self.mode != OFFBOARD:
+            self.mode, self.mode_count = OFFBOARD, self.mode_count + 1
+        return True
+
+    def guided_stop(self) -> None:
+        """ModeGuided::init(true), "input is not valid so stop": hold where the vehicle is."""
+        if self.ardu_mode == GUIDED:
+            s = self.where()
+            self.set_guided_target(hold_at(s.p_ned_m, frames.quat_to_euler(s.q_ned_frd)[2]))
 
     def change_mode(self, mode: int) -> int:
         """Enter ArduCopter mode ``mode`` (MAV_RESULT)."""
@@ -155,6 +213,7 @@ class ArduCommander(Commander):
             return mavlink.MAV_RESULT_ACCEPTED
         self.ardu_mode = mode
         self.angle_mode = False
+        self.guided_target = self.pending_target = None
         self._hold_here()                        # every mode starts where the vehicle is
         if mode == RTL:                          # climb to RTL_ALT if below, go home, land
             self.hold_sp = (self.hold_sp[0], self.hold_sp[1], min(self.hold_sp[2], -self.ardu.rtl_alt_m))
@@ -180,6 +239,7 @@ class ArduCommander(Commander):
         if self.armed and not was:
             self.armed_at = self.now()
             self.angle_mode = self.took_off = False
+            self.guided_target = None
             if self.ardu_mode in GUIDED_MODES:
                 self._hold_here()
                 self.mode = OFFBOARD
@@ -194,6 +254,7 @@ class ArduCommander(Commander):
         self.takeoff_alt_m = alt_rel_m
         self._hold_here(z_ned_m=-alt_rel_m)
         self.angle_mode, self.took_off = False, True
+        self.guided_target = None
         self.mode, self.mode_count = TAKEOFF, self.mode_count + 1
         return mavlink.MAV_RESULT_ACCEPTED
 
@@ -290,6 +351,19 @@ def param_defs(holder, system_id: int) -> list[ParamDef]:
         ParamDef("DISARM_DELAY", INT8, 0, 127, *_field(holder, "disarm_delay_s")),
         ParamDef("RTL_ALT", INT32, 30, 300000, *_field(holder, "rtl_alt_m", None, cm)),
         ParamDef("PSC_VELZ_P", REAL32, 1.0, 8.0, *_field(holder, "velz_p")),
+        ParamDef("PSC_POSXY_P", REAL32, 0.5, 2.0, *_field(holder, "posxy_p")),
+        ParamDef("PSC_VELXY_P", REAL32, 0.1, 6.0, *_field(holder, "velxy_p")),
+        ParamDef("PSC_VELXY_I", REAL32, 0.02, 1.0, *_field(holder, "velxy_i")),
+        ParamDef("PSC_VELXY_D", REAL32, 0.0, 1.0, *_field(holder, "velxy_d")),
+        ParamDef("PSC_VELXY_IMAX", REAL32, 0.0, 4500.0, *_field(holder, "velxy_imax_mps2", None, cm)),
+        ParamDef("PSC_POSZ_P", REAL32, 1.0, 3.0, *_field(holder, "posz_p")),
+        ParamDef("PSC_ACCZ_P", REAL32, 0.2, 1.5, *_field(holder, "accz_p")),
+        ParamDef("PSC_ACCZ_I", REAL32, 0.0, 3.0, *_field(holder, "accz_i")),
+        ParamDef("PSC_ACCZ_IMAX", REAL32, 0.0, 1000.0, *_field(holder, "accz_imax", None, 0.001)),
+        ParamDef("WPNAV_SPEED", REAL32, 20.0, 2000.0, *_field(holder, "wpnav_speed_mps", None, cm)),
+        ParamDef("WPNAV_ACCEL", REAL32, 50.0, 500.0, *_field(holder, "wpnav_accel_mps2", None, cm)),
+        ParamDef("WPNAV_ACCEL_Z", REAL32, 50.0, 500.0, *_field(holder, "wpnav_accel_z_mps2", None, cm)),
+        ParamDef("ANGLE_MAX", INT16, 1000, 8000, *_field(holder, "angle_max_rad", None, cdeg)),
         ParamDef("FS_GCS_ENABLE", INT8, 0, 7, *_field(holder, "fs_gcs_enable")),
         ParamDef("FS_GCS_TIMEOUT", REAL32, 2.0, 120.0, *_field(holder, "fs_gcs_timeout_s")),
     ]
@@ -307,6 +381,7 @@ def autopilot_version(mav):
     caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
             | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
             | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
             | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
     return mav.autopilot_version_encode(caps, ARDUCOPTER_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                         0, 0, 0x4756414300000002, [0] * 18)

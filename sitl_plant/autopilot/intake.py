@@ -27,6 +27,11 @@ class RefusedSetpoint(ValueError):
     nothing set): the message says what the autopilot says."""
 
 
+class IgnoredSetpoint(RefusedSetpoint):
+    """A setpoint the autopilot ignores without a word (ArduCopter: a position target outside
+    GUIDED): counted ``setpoints_ignored``, no STATUSTEXT."""
+
+
 @dataclass
 class Counters:
     rx_datagrams: int = 0
@@ -41,6 +46,7 @@ class Counters:
     setpoints_applied: int = 0
     setpoints_not_offboard: int = 0      # accepted for the stream check, not applied
     setpoints_refused: int = 0           # a setpoint the autopilot ignores (PX4: a frame it does not take)
+    setpoints_ignored: int = 0           # … and ignores silently (ArduCopter: a target outside GUIDED)
     in_arrival_order: int = 0            # from a sender not stamping with our samples' time
     reordered: int = 0                   # stamped at or before the applied one: not applied
     duplicate: int = 0                   # an exact repeat of the applied one: not applied
@@ -142,6 +148,9 @@ class Intake:
         except InvalidMessage as e:
             self.count.invalid_field += 1
             return "rejected", str(e)
+        except IgnoredSetpoint:
+            self.count.setpoints_ignored += 1
+            return "ignored", None
         except RefusedSetpoint as e:
             self.count.setpoints_refused += 1
             return "refused", str(e)

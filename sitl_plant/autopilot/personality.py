@@ -67,6 +67,16 @@ class Personality(ABC):
         link, msg) → bool (False: invalid, counted)."""
         return {}
 
+    def telemetry_encoders(self, telemetry) -> dict[int, Callable]:
+        """Messages it encodes beyond the shared ones, or in its own form: message id →
+        encoder(mav) → message, or None when there is nothing to report."""
+        return {}
+
+    def command_handlers(self, server, link, msg) -> dict[int, Callable]:
+        """Commands it answers beyond the shared ones, or in its own way: MAV_CMD →
+        handler(params) → MAV_RESULT (``msg``: the COMMAND_LONG / COMMAND_INT)."""
+        return {}
+
     def describe(self, links: list, options) -> str:
         """Where its links listen, for the start-up line."""
         return ""
