@@ -42,9 +42,9 @@ def test_the_combinations_arducopter_takes(mask, kind):
 
 
 def test_position_and_acceleration_without_velocity_stops_and_any_ignored_axis_ignores_the_group():
-    with pytest.raises(GuidedStop, match="without velocity"):
+    with pytest.raises(GuidedStop, match="without vel"):
         decode_local_ned(local(POS_ACC), (0, 0, 0), 0.0)
-    with pytest.raises(GuidedStop, match="no position"):
+    with pytest.raises(GuidedStop, match="no pos"):
         decode_local_ned(local(0x0DFF), (0, 0, 0), 0.0)             # yaw alone
     # only x ignored: ArduCopter's `type_mask & POS_IGNORE` ignores the whole position → velocity only
     ref = decode_local_ned(local(VEL & ~0b110, v=(1, 0, 0)), (0, 0, 0), 0.0)
@@ -141,12 +141,12 @@ def test_a_position_target_is_reached_in_the_time_the_shaping_allows():
     v, plant, c, ob = airborne()
     a = c.ardu
     c.set_guided_target(hold_at((5.0, 0.0, -2.0), 0.0))
-    track = fly(plant, c, ob, 10.0, every=10)
+    track = fly(plant, c, ob, 8.5, every=10)
     arrive = next(t for t, s in track if math.dist(s.p_ned_m, (5.0, 0.0, -2.0)) < 0.3)
     t_ideal = shaped_time(5.0, a, 0.3)
     assert t_ideal - 0.1 <= arrive <= t_ideal + 3 * (1 / a.velxy_p + 1 / a.ang_p[0]), (arrive, t_ideal)
     assert max(abs(s.p_ned_m[2] + 2.0) for _, s in track) < 0.05
-    assert all(math.dist(s.p_ned_m, (5.0, 0.0, -2.0)) < 0.05 for t, s in track if t > 8.0)
+    assert all(math.dist(s.p_ned_m, (5.0, 0.0, -2.0)) < 0.05 for t, s in track if t > 7.5)
 
 
 def test_a_velocity_target_then_guid_timeout_brakes_to_a_hover():

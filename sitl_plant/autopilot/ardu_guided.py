@@ -89,7 +89,7 @@ def _uses(msg, name: str) -> tuple[bool, bool, bool]:
     m = msg.type_mask
     pos, vel, acc = not m & POS_BITS, not m & VEL_BITS, not m & ACC_BITS
     if m & FORCE and acc:
-        raise RefusedSetpoint(f"{name}: force not supported")
+        raise RefusedSetpoint("Guided: force not supported")
     return pos, vel, acc
 
 
@@ -97,8 +97,8 @@ def _combination(name: str, pos: bool, vel: bool, acc: bool) -> None:
     """The combinations ModeGuided takes; anything else stops the vehicle."""
     if vel or acc != pos:
         return
-    what = "position and acceleration without velocity" if pos else "no position, velocity or acceleration"
-    raise GuidedStop(f"{name}: {what}: stopping")
+    what = "pos+acc without vel" if pos else "no pos, vel or acc"
+    raise GuidedStop(f"Guided: {what}, stopping")          # a STATUSTEXT: ≤ 50 characters
 
 
 def _vec(values, limit: float, what: str) -> tuple[float, float, float]:
@@ -145,7 +145,7 @@ def decode_local_ned(msg, p_ned_now, yaw_now: float) -> FlatReference:
     pos, vel, acc = _uses(msg, name)
     frame = msg.coordinate_frame
     if frame not in LOCAL_FRAMES:
-        raise GuidedStop(f"{name} coordinate frame {frame} unsupported: stopping")
+        raise GuidedStop(f"Guided: frame {frame} unsupported, stopping")
     body = yaw_now if frame in BODY_FRAMES else None
     p = NAN3
     if pos:
@@ -163,11 +163,11 @@ def global_position(lat_int: int, lon_int: int, alt_m: float, frame: int, home, 
     """A Location (1e-7 deg, altitude in ``frame``'s sense [m]) → NED [m] from ``home`` (lat,
     lon [deg], alt AMSL [m]); ``GuidedStop`` for what ArduCopter cannot take here."""
     if abs(lat_int) > 900_000_000 or abs(lon_int) > 1_800_000_000:
-        raise GuidedStop(f"{name}: latitude/longitude out of range: stopping")
+        raise GuidedStop("Guided: lat/lon out of range, stopping")
     if frame in TERRAIN_FRAMES:
-        raise GuidedStop(f"{name}: terrain altitude needs terrain data: stopping")
+        raise GuidedStop("Guided: no terrain data, stopping")
     if frame not in AMSL_FRAMES + RELATIVE_FRAMES:
-        raise GuidedStop(f"{name} coordinate frame {frame} unsupported: stopping")
+        raise GuidedStop(f"Guided: frame {frame} unsupported, stopping")
     if not math.isfinite(alt_m):
         raise InvalidMessage(f"{name}.alt = {alt_m}: not finite")
     north, east, _ = frames.global_to_ned(lat_int * 1e-7, lon_int * 1e-7, home[2], home)
