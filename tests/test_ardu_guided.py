@@ -186,3 +186,81 @@ def test_ekf_status_report_reads_back_in_pymavlink_ardupilotmega():
     assert got.get_type() == "EKF_STATUS_REPORT" and got.flags == 831
     assert got.flags & ardupilotmega.EKF_PRED_POS_HORIZ_ABS and not got.flags & ardupilotmega.EKF_CONST_POS_MODE
     assert not got.flags & ardupilotmega.EKF_UNINITIALIZED and got.pos_horiz_variance == pytest.approx(0.01)
+
+
+def _long(lat_deg, lon_deg, alt, flags=0.0):
+    p = [-1.0, flags, 0.0, math.nan, lat_deg, lon_deg, alt]
+    return m.MAVLink_command_long_message(1, 1, m.MAV_CMD_DO_REPOSITION, 0, *p), p
+
+
+def _int(lat, lon, alt, frame=m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, flags=0.0):
+    msg = m.MAVLink_command_int_message(1, 1, frame, m.MAV_CMD_DO_REPOSITION, 0, 0, -1.0, flags, 0.0, 0.0,
+                                        lat, lon, alt)
+    return msg, [-1.0, flags, 0.0, 0.0, float(lat), float(lon), alt]
+
+
+def test_do_reposition_as_arducopter_answers_it():
+    from sitl_plant.autopilot.ardu_guided_wire import reposition
+    v, plant, c, ob = airborne()
+    lat, lon, _ = frames.ned_to_global((3.0, 4.0, 0.0), HOME)
+    li, lo = int(round(lat * 1e7)), int(round(lon * 1e7))
+    assert reposition(c, *_long(lat, lon, 5.0), HOME) == m.MAV_RESULT_ACCEPTED         # in GUIDED
+    assert c.guided_target.p_ned_m == pytest.approx((3.0, 4.0, -5.0), abs=0.02)       # above home
+    assert reposition(c, *_int(li, lo, 493.0, m.MAV_FRAME_GLOBAL_INT), HOME) == m.MAV_RESULT_ACCEPTED
+    assert c.guided_target.p_ned_m[2] == pytest.approx(-5.0)                           # AMSL 493 m
+    assert reposition(c, *_int(0, 0, 5.0), HOME) == m.MAV_RESULT_DENIED                 # not "sane"
+    assert reposition(c, *_int(li, lo, 5.0, m.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT), HOME) == m.MAV_RESULT_FAILED
+    assert reposition(c, *_int(li, lo, 5.0, m.MAV_FRAME_LOCAL_NED), HOME) == m.MAV_RESULT_DENIED
+    c.change_mode(5)                                                                   # LOITER
+    assert reposition(c, *_long(lat, lon, 5.0), HOME) == m.MAV_RESULT_DENIED and c.ardu_mode == 5
+    assert reposition(c, *_long(lat, lon, 5.0, flags=1.0), HOME) == m.MAV_RESULT_ACCEPTED
+    assert c.ardu_mode == 4 and c.flies_target
+    from sitl_plant.autopilot.commander import InvalidCommand
+    with pytest.raises(InvalidCommand):
+        reposition(c, *_long(math.nan, lon, 5.0), HOME)
+
+
+def _item(current, frame=m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=m.MAV_CMD_NAV_WAYPOINT, lat=473977690,
+          lon=85456340, alt=4.0, as_int=True):
+    if as_int:
+        return m.MAVLink_mission_item_int_message(1, 1, 0, frame, command, current, 0, 0, 0, 0, 0, lat, lon, alt, 0)
+    return m.MAVLink_mission_item_message(1, 1, 0, frame, command, current, 0, 0, 0, 0, 0, lat * 1e-7, lon * 1e-7,
+                                          alt, 0)
+
+
+def test_the_guided_mission_item_goto_and_altitude_change():
+    from sitl_plant.autopilot.ardu_guided_wire import guided_item
+    v, plant, c, ob = airborne()
+    want = frames.global_to_ned(47.3977690, 8.5456340, HOME[2], HOME)[:2] + (-4.0,)
+    assert guided_item(c, _item(2), HOME) == m.MAV_MISSION_ACCEPTED
+    assert c.guided_target.p_ned_m == pytest.approx(want, abs=1e-9)
+    assert guided_item(c, _item(2, as_int=False), HOME) == m.MAV_MISSION_ACCEPTED      # MISSION_ITEM: degrees
+    assert c.guided_target.p_ned_m == pytest.approx(want, abs=0.02)
+    before = c.guided_target
+    assert guided_item(c, _item(3, alt=9.0), HOME) == m.MAV_MISSION_ACCEPTED           # Copter: a To-Do
+    assert c.guided_target is before
+    assert guided_item(c, _item(2, command=m.MAV_CMD_NAV_LOITER_UNLIM), HOME) == m.MAV_MISSION_ERROR
+    assert guided_item(c, _item(2, frame=m.MAV_FRAME_LOCAL_NED), HOME) == m.MAV_MISSION_UNSUPPORTED_FRAME
+    assert guided_item(c, _item(2, lat=950_000_000), HOME) == m.MAV_MISSION_INVALID_PARAM5_X
+    c.change_mode(5)
+    assert guided_item(c, _item(2), HOME) == m.MAV_MISSION_ERROR and c.guided_target is None
+
+
+def test_position_target_local_ned_reports_the_sub_modes_target():
+    from sitl_plant.autopilot.ardu_guided_wire import position_target_local_ned
+    from mavlink_bridge.link import codec
+    v, plant, c, ob = airborne()
+    mav = codec(1, 1)
+    cases = [(FlatReference((1.0, 2.0, -3.0), NAN3, NAN3, yaw_rad=math.nan, yaw_rate_radps=math.nan), 0x0DF8),
+             (FlatReference((1.0, 2.0, -3.0), (0.5, 0, 0), (0.1, 0, 0), yaw_rad=0.0, yaw_rate_radps=0.0), 0x0C00),
+             (FlatReference(NAN3, (0.5, 0, 0), (0.1, 0, 0), yaw_rad=0.0, yaw_rate_radps=0.0), 0x0C07),
+             (FlatReference(NAN3, NAN3, (0.1, 0, 0), yaw_rad=0.0, yaw_rate_radps=0.0), 0x0C3F)]
+    for ref, mask in cases:
+        c.set_guided_target(ref)
+        ob.guided_ref = None
+        msg = position_target_local_ned(mav, 0, c, ob)
+        assert msg.type_mask == mask and msg.coordinate_frame == m.MAV_FRAME_LOCAL_NED
+        assert (msg.x, msg.vx, msg.afx) == tuple(x if math.isfinite(x) else 0.0 for x in
+                                                 (ref.p_ned_m[0], ref.v_ned_mps[0], ref.a_ned_mps2[0]))
+    c.setpoint_received()                                    # an attitude target: angle control
+    assert c.angle_mode and position_target_local_ned(mav, 0, c, ob) is None

@@ -97,10 +97,11 @@ def test_a_pymavlink_guided_client_flies_position_velocity_and_goto(tmp_path):
         assert g.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED
         assert g.command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0) == m.MAV_RESULT_ACCEPTED
         g.wait_at((0.0, 0.0, -2.0), 0.1, 10)
-        # a position target 5 m north: within 0.3 m in the shaped time (test_ardu_guided: 2.9 s
-        # for a perfect vehicle at WPNAV_ACCEL 2.5 m/s², + 3 × (1/PSC_VELXY_P + 1/ATC_ANG_P))
+        # a position target 5 m north: within 0.3 m in the shaped time (test_ardu_guided's
+        # shaped_time: 3.57 s for a perfect vehicle at WPNAV_ACCEL 2.5 m/s²) + 3 × (1/PSC_VELXY_P +
+        # 1/ATC_ANG_P) + 0.5 s for the client's polling; not before the shaping allows
         g.local(POS, p=(5, 0, -2))
-        assert g.wait_at((5.0, 0.0, -2.0), 0.3, 2.9 + 3 * (0.5 + 1 / 4.5) + 0.5) >= 2.0
+        assert 3.57 - 0.2 <= g.wait_at((5.0, 0.0, -2.0), 0.3, 3.57 + 3 * (0.5 + 1 / 4.5) + 0.5)
         conn.mav.request_data_stream_send(1, 1, m.MAV_DATA_STREAM_EXTENDED_STATUS, 2, 1)
         ptg = conn.recv_match(type="POSITION_TARGET_GLOBAL_INT", blocking=True, timeout=3)
         assert (ptg.lat_int, ptg.lon_int) == _global((5.0, 0.0, -2.0)) and ptg.alt == pytest.approx(490.0, abs=0.01)

@@ -144,12 +144,12 @@ def guided_item(commander, msg, home_deg) -> int:
 
 def mission_item_handler(commander, fallback):
     """The ground-station handler of MISSION_ITEM / _INT: guided items answered here, the rest
-    by ``fallback`` (the mission protocol's handler)."""
+    by ``fallback`` (the mission protocol's handler); ``commander``: () → the commander."""
     def handle(gp, link, msg) -> bool:
         if msg.mission_type != M.MAV_MISSION_TYPE_MISSION or msg.current not in (2, 3):
             return fallback(gp, link, msg)
         lat, lon, alt_mm = gp.home()
-        result = guided_item(commander, msg, (lat * 1e-7, lon * 1e-7, alt_mm * 1e-3))
+        result = guided_item(commander(), msg, (lat * 1e-7, lon * 1e-7, alt_mm * 1e-3))
         link.send(link.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result,
                                               M.MAV_MISSION_TYPE_MISSION))
         return True

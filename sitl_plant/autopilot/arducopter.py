@@ -107,6 +107,7 @@ class ArduCopterPersonality(Personality):
     offboard_streams = OFFBOARD_STREAMS
     gcs_streams = {**GCS_STREAMS, **GCS_OWN_RATES}
     mission_rules = ARDUPILOT_RULES       # item 0: home, as ArduPilot's mission always has it
+    _commander = None                     # the commander built (the guided mission items need it)
 
     def links(self, options, ids: tuple, stamps: dict) -> list:
         return [TcpEndpoint("serial1", options.serial1_port, self.offboard_streams, *ids, 0, stamps),
@@ -144,7 +145,7 @@ class ArduCopterPersonality(Personality):
         return ardupilot.autopilot_version(mav)
 
     def telemetry_encoders(self, telemetry) -> dict:
-        c, t_ms = self._commander, telemetry._t_ms
+        c, t_ms = telemetry.commander, telemetry._t_ms
         return {_PTGI: lambda mav: wire.position_target_global_int(mav, t_ms(), c, telemetry),
                 _M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: lambda mav: wire.position_target_local_ned(
                     mav, t_ms(), c, telemetry.onboard),
@@ -160,7 +161,7 @@ class ArduCopterPersonality(Personality):
         return commander.change_mode(int(msg.custom_mode))
 
     def gcs_handlers(self) -> dict:
-        guided = wire.mission_item_handler(self._commander, GroundProtocols.mission)
+        guided = wire.mission_item_handler(lambda: self._commander, GroundProtocols.mission)
         return {"REQUEST_DATA_STREAM": request_data_stream, "MISSION_ITEM": guided, "MISSION_ITEM_INT": guided}
 
     def describe(self, links: list, options) -> str:
