@@ -77,8 +77,9 @@ def test_a_pymavlink_guided_client_flies_position_velocity_and_goto(tmp_path):
     try:
         conn, _ = client(sitl.serial1)
         g = Guided(conn)
-        av = None
-        conn.mav.command_long_send(1, 1, m.MAV_CMD_REQUEST_MESSAGE, 0, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+        # AUTOPILOT_VERSION claims exactly what is implemented: each bit is exercised below (the
+        # attitude target in test_ardupilot.py, the parameters' C cast there too)
+        assert g.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == m.MAV_RESULT_ACCEPTED
         av = conn.recv_match(type="AUTOPILOT_VERSION", blocking=True, timeout=3)
         caps = {n[len("MAV_PROTOCOL_CAPABILITY_"):] for n in dir(m) if n.startswith("MAV_PROTOCOL_CAPABILITY_")
                 and n != "MAV_PROTOCOL_CAPABILITY_ENUM_END" and av.capabilities & getattr(m, n)}
@@ -152,6 +153,11 @@ def test_a_pymavlink_guided_client_flies_position_velocity_and_goto(tmp_path):
         hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=2)
         assert hb.custom_mode == GUIDED
         g.wait_at((-2.0, 0.0, -2.5), 0.3, 12)
+        # SET_POSITION_TARGET_GLOBAL_INT, altitude above home: 2 m east of there at 2 m
+        lat, lon = _global((-2.0, 2.0, 0.0))
+        conn.mav.set_position_target_global_int_send(0, 1, 1, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POS, lat, lon,
+                                                     2.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        g.wait_at((-2.0, 2.0, -2.0), 0.3, 12)
         assert g.mode(LAND) == m.MAV_RESULT_ACCEPTED
     finally:
         stats = sitl.stop()
