@@ -242,6 +242,8 @@ def test_the_guided_mission_item_goto_and_altitude_change():
     assert guided_item(c, _item(2, command=m.MAV_CMD_NAV_LOITER_UNLIM), HOME) == m.MAV_MISSION_ERROR
     assert guided_item(c, _item(2, frame=m.MAV_FRAME_LOCAL_NED), HOME) == m.MAV_MISSION_UNSUPPORTED_FRAME
     assert guided_item(c, _item(2, lat=950_000_000), HOME) == m.MAV_MISSION_INVALID_PARAM5_X
+    with pytest.raises(InvalidMessage):
+        guided_item(c, _item(2, alt=math.nan), HOME)
     c.change_mode(5)
     assert guided_item(c, _item(2), HOME) == m.MAV_MISSION_ERROR and c.guided_target is None
 

@@ -39,6 +39,7 @@ import struct
 
 from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.messages import InvalidMessage
 
 from sitl_plant.autopilot.ardu_guided import (
     AMSL_FRAMES, NAN3, RELATIVE_FRAMES, TERRAIN_FRAMES, GuidedStop, global_position, hold_at, kind_of)
@@ -122,7 +123,10 @@ def _item_location(msg) -> tuple[int, int]:
 
 
 def guided_item(commander, msg, home_deg) -> int:
-    """A MISSION_ITEM(_INT) with current 2 (goto) or 3 (altitude change): the MAV_MISSION_RESULT."""
+    """A MISSION_ITEM(_INT) with current 2 (goto) or 3 (altitude change): the MAV_MISSION_RESULT
+    (InvalidMessage for a location that is not a number)."""
+    if not all(math.isfinite(v) for v in (msg.x, msg.y, msg.z)):
+        raise InvalidMessage(f"{msg.get_type()} location ({msg.x}, {msg.y}, {msg.z}): not finite")
     if msg.frame not in AMSL_FRAMES + RELATIVE_FRAMES + TERRAIN_FRAMES:
         return M.MAV_MISSION_UNSUPPORTED_FRAME
     lat, lon = _item_location(msg)
@@ -149,10 +153,15 @@ def mission_item_handler(commander, fallback):
         if msg.mission_type != M.MAV_MISSION_TYPE_MISSION or msg.current not in (2, 3):
             return fallback(gp, link, msg)
         lat, lon, alt_mm = gp.home()
-        result = guided_item(commander(), msg, (lat * 1e-7, lon * 1e-7, alt_mm * 1e-3))
+        try:
+            result, valid = guided_item(commander(), msg, (lat * 1e-7, lon * 1e-7, alt_mm * 1e-3)), True
+        except InvalidMessage as e:              # counted, answered, never applied
+            gp.count.invalid_field += 1
+            gp.log(f"[sitl] {e}")
+            result, valid = M.MAV_MISSION_ERROR, False
         link.send(link.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result,
                                               M.MAV_MISSION_TYPE_MISSION))
-        return True
+        return valid
     return handle
 
 

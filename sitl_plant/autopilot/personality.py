@@ -4,8 +4,9 @@ asks which autopilot it is.
 
 A personality gives: its links (the offboard link first), its commander (modes, arming,
 failsafes), its onboard loops, its parameters, its intake (how setpoints decode), its
-HEARTBEAT and AUTOPILOT_VERSION, its default stream rates, the ground-station messages it
-answers beyond the shared ones, and its answers to the events only one of them reacts to (a
+HEARTBEAT and AUTOPILOT_VERSION, its default stream rates, the ground-station messages, the
+commands and the telemetry messages it answers or encodes beyond (or instead of) the shared
+ones, and its answers to the events only one of them reacts to (a
 peer's HEARTBEAT, a dropped setpoint, the SET_MODE message). ``Px4Personality`` (``px4``)
 and ``ArduCopterPersonality`` (``arducopter``) implement it; ``server.PERSONALITIES`` names
 them for ``SitlOptions.autopilot``.
