@@ -141,12 +141,12 @@ def test_a_position_target_is_reached_in_the_time_the_shaping_allows():
     v, plant, c, ob = airborne()
     a = c.ardu
     c.set_guided_target(hold_at((5.0, 0.0, -2.0), 0.0))
-    track = fly(plant, c, ob, 8.5, every=10)
+    track = fly(plant, c, ob, 7.5, every=10)
     arrive = next(t for t, s in track if math.dist(s.p_ned_m, (5.0, 0.0, -2.0)) < 0.3)
     t_ideal = shaped_time(5.0, a, 0.3)
     assert t_ideal - 0.1 <= arrive <= t_ideal + 3 * (1 / a.velxy_p + 1 / a.ang_p[0]), (arrive, t_ideal)
     assert max(abs(s.p_ned_m[2] + 2.0) for _, s in track) < 0.05
-    assert all(math.dist(s.p_ned_m, (5.0, 0.0, -2.0)) < 0.05 for t, s in track if t > 7.5)
+    assert all(math.dist(s.p_ned_m, (5.0, 0.0, -2.0)) < 0.05 for t, s in track if t > 6.5)
 
 
 def test_a_velocity_target_then_guid_timeout_brakes_to_a_hover():
@@ -266,3 +266,26 @@ def test_position_target_local_ned_reports_the_sub_modes_target():
                                                  (ref.p_ned_m[0], ref.v_ned_mps[0], ref.a_ned_mps2[0]))
     c.setpoint_received()                                    # an attitude target: angle control
     assert c.angle_mode and position_target_local_ned(mav, 0, c, ob) is None
+
+
+def test_a_yaw_target_is_slewed_at_sixty_degrees_per_second_and_a_yaw_rate_followed():
+    """90° of yaw with the position held: the heading target slews at AUTO_YAW_SLEW_RATE
+    (60°/s), so the heading is within 0.1 rad no sooner than (π/2 − 0.1)/(π/3) s and within
+    0.05 rad for good by 1.5 s + 3 × (1/ATC_ANG_YAW_P + the yaw rate loop's 1/(P·τ_max/J));
+    then 0.3 rad/s of yaw rate for 2 s turns 0.6 rad ± 10 %. With ATC_RAT_YAW_P 0.9, as
+    this vehicle's weak yaw authority needs ("The attitude controller (reduced)")."""
+    from sitl_plant.autopilot.ardu_guided_control import AUTO_YAW_SLEW_RADPS
+    v, plant, c, ob = airborne(rat_p=(0.135, 0.135, 0.9))
+    c.set_guided_target(FlatReference((0.0, 0.0, -2.0), NAN3, NAN3, yaw_rad=math.pi / 2, yaw_rate_radps=math.nan))
+    ys = [(t, frames.quat_to_euler(s.q_ned_frd)[2], s) for t, s in fly(plant, c, ob, 3.5, every=5)]
+    first = next(t for t, y, _ in ys if abs(y - math.pi / 2) < 0.1)
+    loop = 1 / c.ardu.ang_p[2] + 1 / (c.ardu.rat_p[2] * v.torque_max_nm[2] / v.inertia_kgm2[2])
+    assert first >= (math.pi / 2 - 0.1) / AUTO_YAW_SLEW_RADPS - 0.01
+    assert max(t for t, y, _ in ys if abs(y - math.pi / 2) >= 0.05) <= 1.5 + 3 * loop
+    assert max(math.dist(s.p_ned_m, (0.0, 0.0, -2.0)) for *_, s in ys) < 0.02
+    c.set_guided_target(FlatReference((0.0, 0.0, -2.0), NAN3, NAN3, yaw_rad=math.nan, yaw_rate_radps=0.3))
+    fly(plant, c, ob, 0.5)
+    y0 = frames.quat_to_euler(plant.true_state().q_ned_frd)[2]
+    fly(plant, c, ob, 2.0)
+    turned = frames.wrap_pi(frames.quat_to_euler(plant.true_state().q_ned_frd)[2] - y0)
+    assert turned == pytest.approx(0.6, rel=0.1)

@@ -26,8 +26,9 @@ The cascade, per step:
    the hover throttle (MOT_THST_HOVER: this vehicle's hover thrust, where ArduCopter's hover
    learning settles); the measured acceleration is the velocity's finite difference filtered
    at 20 Hz (the SITL's perfect estimate);
-5. yaw: a yaw target is flown as an angle, a yaw rate integrated into the heading target and
-   fed forward, neither: the heading held (ArduCopter's WP_YAW_BEHAVIOR 0; its default 2 turns
+5. yaw: a yaw target is the heading target slewed towards it at the yaw rate sent with it, else
+   at AUTO_YAW_SLEW_RATE (60°/s, ArduCopter's fixed-yaw slew), the slew fed forward; a yaw rate
+   alone is integrated into the heading target and fed forward; neither: the heading held (ArduCopter's WP_YAW_BEHAVIOR 0; its default 2 turns
    the nose along the path, not done here).
 The output (attitude, throttle 0..1, yaw-rate feed-forward) goes to ArduCopter's attitude
 controller (``ardu_loops``), which adds the angle boost to the throttle.
@@ -46,6 +47,7 @@ from flight_common.types import FlatReference
 GRAVITY = 9.80665                 # ArduPilot's GRAVITY_MSS
 VELXY_D_HZ = 5.0                  # PSC_VELXY_FLTD
 ACCZ_HZ = 20.0                    # PSC_ACCZ_FLTE
+AUTO_YAW_SLEW_RADPS = math.radians(60.0)   # ArduCopter's AUTO_YAW_SLEW_RATE (autoyaw.cpp) [60 deg/s]
 
 
 @dataclass(frozen=True)
@@ -171,9 +173,12 @@ class ArduPosControl:
 
     def _yaw(self, ref: FlatReference, yaw_now: float, dt: float) -> float:
         """Step 5: the heading target, and its rate's feed-forward."""
-        if _fin(ref.yaw_rad):
-            self.yaw_sp = ref.yaw_rad
-            return 0.0
+        if _fin(ref.yaw_rad):                # slewed at the yaw rate given, else AUTO_YAW_SLEW_RATE
+            rate = abs(ref.yaw_rate_radps) if _fin(ref.yaw_rate_radps) and ref.yaw_rate_radps != 0.0 \
+                else AUTO_YAW_SLEW_RADPS
+            step = min(max(frames.wrap_pi(ref.yaw_rad - self.yaw_sp), -rate * dt), rate * dt)
+            self.yaw_sp = frames.wrap_pi(self.yaw_sp + step)
+            return step / dt
         if _fin(ref.yaw_rate_radps):
             self.yaw_sp = frames.wrap_pi(self.yaw_sp + ref.yaw_rate_radps * dt)
             return ref.yaw_rate_radps
