@@ -89,6 +89,8 @@ def test_a_pymavlink_guided_client_flies_position_velocity_and_goto(tmp_path):
         conn.mav.request_data_stream_send(1, 1, m.MAV_DATA_STREAM_EXTRA3, 2, 1)
         ekf = conn.recv_match(type="EKF_STATUS_REPORT", blocking=True, timeout=3)
         assert ekf is not None and ekf.flags & m.EKF_PRED_POS_HORIZ_ABS and ekf.flags == 831
+        assert g.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_EKF_STATUS_REPORT) == m.MAV_RESULT_ACCEPTED
+        assert conn.recv_match(type="EKF_STATUS_REPORT", blocking=True, timeout=2).flags == 831
         # STABILIZE: a target is ignored, DO_REPOSITION without its flag denied
         g.local(POS, p=(3, 0, -2))
         lat, lon = _global((4.0, 0.0, 0.0))
@@ -107,6 +109,11 @@ def test_a_pymavlink_guided_client_flies_position_velocity_and_goto(tmp_path):
         ptg = conn.recv_match(type="POSITION_TARGET_GLOBAL_INT", blocking=True, timeout=3)
         assert (ptg.lat_int, ptg.lon_int) == _global((5.0, 0.0, -2.0)) and ptg.alt == pytest.approx(490.0, abs=0.01)
         assert ptg.coordinate_frame == m.MAV_FRAME_GLOBAL and ptg.type_mask == 0xFFF8
+        assert g.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, 200_000) == \
+            m.MAV_RESULT_ACCEPTED                                  # 5 Hz of sim time
+        stamps = [conn.recv_match(type="POSITION_TARGET_GLOBAL_INT", blocking=True, timeout=2).time_boot_ms
+                  for _ in range(4)]
+        assert {b - a for a, b in zip(stamps[1:], stamps[2:])} == {200}
         assert g.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED) == m.MAV_RESULT_ACCEPTED
         ptl = conn.recv_match(type="POSITION_TARGET_LOCAL_NED", blocking=True, timeout=3)
         assert (ptl.x, ptl.y, ptl.z, ptl.type_mask) == (5.0, 0.0, -2.0, 0x0DF8)

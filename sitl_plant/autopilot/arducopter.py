@@ -32,6 +32,8 @@ SITL on the wire, as ``sim_vehicle.py`` starts it (docs/ardupilot.md).
 """
 from __future__ import annotations
 
+import math
+
 import sitl_plant.autopilot.ardupilot as ardupilot
 from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
@@ -152,8 +154,27 @@ class ArduCopterPersonality(Personality):
                 _EKF: wire.ekf_status_report}
 
     def command_handlers(self, server, link, msg) -> dict:
+        """DO_REPOSITION; SET_MESSAGE_INTERVAL and REQUEST_MESSAGE also for this personality's
+        own messages (EKF_STATUS_REPORT, POSITION_TARGET_GLOBAL_INT), as ArduPilot takes any."""
         home = server.opt.home
-        return {_M.MAV_CMD_DO_REPOSITION: lambda p: wire.reposition(server.commander, msg, p, home)}
+
+        def interval(p):
+            if p[0] not in OWN_STREAMS or server.opt.refuse_message_interval or not math.isfinite(p[1]):
+                return server.cmd_message_interval(link, p)
+            mid = int(p[0])                  # 0 µs: the link's default; < 0: stop
+            hz = link.schedule.defaults.get(mid, 0.0) if p[1] == 0 else (1e6 / p[1] if p[1] > 0 else 0.0)
+            if hz > server.phys_hz:
+                return _M.MAV_RESULT_DENIED
+            link.schedule.set_rate(mid, hz, server.plant.steps)
+            return _M.MAV_RESULT_ACCEPTED
+
+        def request(p):
+            if p[0] not in OWN_STREAMS:
+                return server.cmd_request_message(link, p)
+            server._after_ack.extend(server.telemetry.messages(link.mav, int(p[0])))
+            return _M.MAV_RESULT_ACCEPTED
+        return {_M.MAV_CMD_DO_REPOSITION: lambda p: wire.reposition(server.commander, msg, p, home),
+                _M.MAV_CMD_SET_MESSAGE_INTERVAL: interval, _M.MAV_CMD_REQUEST_MESSAGE: request}
 
     def set_mode_message(self, commander, msg) -> int:
         if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
