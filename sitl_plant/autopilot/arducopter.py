@@ -26,7 +26,7 @@ from __future__ import annotations
 import sitl_plant.autopilot.ardupilot as ardupilot
 from mavlink_bridge.link import mavlink2 as mavlink
 
-from sitl_plant.autopilot.ardu_loops import ArduOnboard
+from sitl_plant.autopilot.crash_check import ArduCopterOnboard
 from sitl_plant.autopilot.endpoint import TcpEndpoint
 from sitl_plant.autopilot.intake import Intake
 from sitl_plant.autopilot.missions import ARDUPILOT_RULES
@@ -67,6 +67,13 @@ class ArduCopterPersonality(Personality):
     offboard_streams = OFFBOARD_STREAMS
     gcs_streams = GCS_STREAMS
     mission_rules = ARDUPILOT_RULES       # item 0: home, as ArduPilot's mission always has it
+    home = (0.0, 0.0, 0.0)                # where SIM_GPS1_GLTCH's degrees are projected from
+
+    @classmethod
+    def from_options(cls, options) -> "ArduCopterPersonality":
+        p = cls()
+        p.home = options.home
+        return p
 
     def links(self, options, ids: tuple, stamps: dict) -> list:
         return [TcpEndpoint("serial1", options.serial1_port, self.offboard_streams, *ids, 0, stamps),
@@ -76,10 +83,10 @@ class ArduCopterPersonality(Personality):
         return ardupilot.ArduCommander(settings, ardupilot.ArduSettings(), **hooks)
 
     def onboard(self, plant, gains, commander):
-        return ArduOnboard(plant, gains, commander)
+        return ArduCopterOnboard(plant, gains, commander, self.home)    # SIM_* faults, crash check
 
     def params(self, commander, onboard, system_id: int):
-        return Params(ardupilot.param_defs(commander, system_id), c_cast=True)
+        return Params(ardupilot.param_defs(commander, system_id) + onboard.param_defs(), c_cast=True)
 
     def intake(self, counters, options, limits, commander):
         decode = lambda msg: ardupilot.decode_target(msg, commander.ardu)   # noqa: E731

@@ -23,9 +23,9 @@ from mavlink_bridge.messages import px4_custom_mode, px4_sw_version
 
 from sitl_plant.autopilot.commander import Commander
 from sitl_plant.autopilot.endpoint import UdpEndpoint
+from sitl_plant.autopilot.failure_detector import Px4Onboard
 from sitl_plant.autopilot.intake import Intake
 from sitl_plant.autopilot.missions import PX4_RULES
-from sitl_plant.autopilot.onboard import OnboardLoops
 from sitl_plant.autopilot.params import Params
 from sitl_plant.autopilot.personality import Personality
 from sitl_plant.autopilot.px4_setpoints import decode_global_int, decode_local_ned
@@ -63,10 +63,10 @@ class Px4Personality(Personality):
         return Commander(settings, **hooks)
 
     def onboard(self, plant, gains, commander):
-        return OnboardLoops(plant, gains, commander)
+        return Px4Onboard(plant, gains, commander)       # with failure injection and detection
 
     def params(self, commander, onboard, system_id: int):
-        return Params.px4(commander, onboard, system_id)
+        return Params(Params.px4(commander, onboard, system_id).defs + onboard.param_defs())
 
     def intake(self, counters, options, limits, commander):
         """PX4's intake, with the position targets: BODY_NED rotated by the attitude of the
