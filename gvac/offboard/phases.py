@@ -21,7 +21,7 @@ from gvac.offboard.machine import Event, Phase
 from gvac.offboard.start import OffboardError
 from gvac.offboard.stop import ARMED as _ARMED, StopHandlers
 from gvac.offboard.sources import EXIT_SECOND_SOURCE
-from gvac.offboard.supervise import control_errors, needed_rate_hz
+from gvac.offboard.supervise import FORCE_MAGIC, control_errors, needed_rate_hz
 from gvac.offboard.mission_flight import take_mission
 from gvac.offboard.takeover import EXIT_REFUSED
 
@@ -337,7 +337,8 @@ class PhaseHandlers(StopHandlers):
             return
         self.delay.computed(self.arrived_ns)
         ref, path_ref = self.reference.logged(min(t, dur), law)
-        lost = self.control_watch.lost(state.time_s, *control_errors(shifted, ref, path_ref))
+        lost = self.control_watch.uncontrolled(state)
+        lost = lost or self.control_watch.lost(state.time_s, *control_errors(shifted, ref, path_ref))
         if lost is not None:
             self._law_dead(f"the law has lost the vehicle: {lost}")
         if log:
@@ -349,6 +350,10 @@ class PhaseHandlers(StopHandlers):
         ask the autopilot to land with its own controller (not a termination: it may still fly)."""
         if self.machine.phase is Phase.STOPPING:
             return                     # the guard holds the last good one until the answer
+        if self.control_watch.kill:    # nobody can fly it: a forced disarm (both autopilots' way)
+            self.cmds.add(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0.0, FORCE_MAGIC], "forced disarm"))
+            self.machine.fire(Event.LAW_DEAD, f"{why}: stopped flying it; forced a disarm")
+            return
         if self.cmds.idle:             # in LAND_REQUESTED the land is in flight already
             self.cmds.add(self.sequence.land_request())
         self.machine.fire(Event.LAW_DEAD, f"{why}: stopped flying it; asked the autopilot to land")
@@ -372,7 +377,8 @@ class PhaseHandlers(StopHandlers):
 
     def accepted_land(self) -> None:
         if self.machine.phase is Phase.SAFETY_LAND:
-            self.machine.fire(Event.LAND_ACCEPTED, f"{self.machine.reason}; the autopilot accepted its land")
+            what = "forced disarm" if self.control_watch.kill else "land"
+            self.machine.fire(Event.LAND_ACCEPTED, f"{self.machine.reason}; the autopilot accepted its {what}")
         else:
             self.machine.fire(Event.LAND_ACCEPTED)
 

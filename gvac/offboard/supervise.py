@@ -149,14 +149,31 @@ LOST_FOR_S = 0.5            # … for this long of telemetry: the law has lost t
 REACH_PATH_S = 10.0         # a path not reached (within LOST_POSITION_M) in this long: lost too
 
 
+# The vehicle's own state, not its error, tells one nobody can fly (a rotor off: docs/faults.md).
+# Measured in process (body rates from the logged attitude): legitimate flights stay below
+# 5.12 rad/s and 1.84 rad of tilt (`pid` on `aggressive`, the worst; `tuned` 2.74 rad/s, 1.08 rad);
+# motor 1 off on `hover` passes 8 rad/s 0.9 s (tuned), 1.6 s (pid) and 2.2 s (tuned-rates) after it.
+UNCONTROLLED_RATE_RADPS = 8.0    # the body rate's magnitude beyond this …
+UNCONTROLLED_TILT_RAD = 2.1      # … or the thrust axis this far from up (120°) …
+UNCONTROLLED_FOR_S = 0.2         # … for this long of telemetry: nobody flies it (force a disarm)
+FORCE_MAGIC = 21196.0            # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm in flight (PX4, ArduPilot)
+
+
 class ControlWatch:
     """``lost(t, attitude_err, position_err)``: why the law has lost the vehicle (an error beyond
     its limit for ``for_s``), or None. The limits are far beyond any error of a flight the law
-    flies (mm on the path presets); the attitude limit is off unless given (see LOST_ATTITUDE_RAD)."""
+    flies (mm on the path presets); the attitude limit is off unless given (see LOST_ATTITUDE_RAD).
+    ``uncontrolled(state)``: why the vehicle itself is beyond control (its body rate or tilt
+    beyond UNCONTROLLED_*), or None; once it says so ``kill`` is True: a land would not land it."""
 
     def __init__(self, attitude_rad: float = LOST_ATTITUDE_RAD, position_m: float = LOST_POSITION_M,
-                 for_s: float = LOST_FOR_S, reach_s: float = REACH_PATH_S):
+                 for_s: float = LOST_FOR_S, reach_s: float = REACH_PATH_S,
+                 rate_radps: float = UNCONTROLLED_RATE_RADPS, tilt_rad: float = UNCONTROLLED_TILT_RAD,
+                 uncontrolled_for_s: float = UNCONTROLLED_FOR_S):
         self.attitude_rad, self.position_m, self.for_s, self.reach_s = attitude_rad, position_m, for_s, reach_s
+        self.rate_radps, self.tilt_rad, self.uncontrolled_for_s = rate_radps, tilt_rad, uncontrolled_for_s
+        self.wild_since: float | None = None
+        self.kill = False
         self.since: float | None = None
         # a path's position is judged once the vehicle has been on it (a path may start higher
         # than the ground it stands on), or ``reach_s`` after the first sample if it never was
@@ -180,6 +197,22 @@ class ControlWatch:
         if t_s - self.since < self.for_s - 1e-9:
             return None
         return "; ".join(why) + f" for {self.for_s:g} s"
+
+
+    def uncontrolled(self, state) -> str | None:
+        w = math.sqrt(sum(a * a for a in state.omega_frd_radps))
+        qw, qx, qy, qz = state.q_ned_frd
+        tilt = math.acos(min(max(1.0 - 2.0 * (qx * qx + qy * qy), -1.0), 1.0))     # body z from down
+        if w <= self.rate_radps and tilt <= self.tilt_rad:      # NaN: beyond
+            self.wild_since = None
+            return None
+        t = state.time_s
+        self.wild_since = t if self.wild_since is None else self.wild_since
+        if t - self.wild_since < self.uncontrolled_for_s - 1e-9:
+            return None
+        self.kill = True
+        return (f"the vehicle is beyond control: body rate {w:.1f} rad/s (limit {self.rate_radps:g}), tilt "
+                f"{tilt:.2f} rad (limit {self.tilt_rad:g}) for {self.uncontrolled_for_s:g} s")
 
 
 def control_errors(state, ref, path_ref) -> tuple[float, float | None]:
