@@ -152,6 +152,15 @@ def test_combinations_not_implemented_are_unsupported_and_change_nothing(unit, k
     assert w.scales() is None and not w.hold_rates and not w.hold_position
 
 
+def test_a_non_finite_injection_is_invalid_and_changes_nothing():
+    from sitl_plant.autopilot.commander import InvalidCommand
+    v = px4()
+    v.set("SYS_FAILURE_EN", 1)
+    with pytest.raises(InvalidCommand):
+        inject(v, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, math.nan)
+    assert v.plant.faults.scales() is None
+
+
 def test_gyro_stuck_holds_the_measured_rate_and_gps_off_the_position():
     v = px4()
     v.set("SYS_FAILURE_EN", 1)

@@ -4,7 +4,8 @@ SITL on the wire, as ``sim_vehicle.py`` starts it (docs/ardupilot.md).
 - links: TCP SERIAL1 (5762, the companion computer's, with the offboard streams) and TCP
   SERIAL0 (5760, a ground station's);
 - commander ``ardupilot.ArduCommander`` (ArduCopter's modes, GUIDED take-off, GCS failsafe),
-  onboard loops ``ardu_loops.ArduOnboard`` (its attitude controller), parameters under its
+  onboard loops ``crash_check.ArduCopterOnboard`` (``ardu_loops.ArduOnboard``, its attitude
+  controller, with the SITL's SIM_* faults and the crash check), parameters under its
   names (integers C-cast);
 - SET_ATTITUDE_TARGET decoded as ArduCopter reads it (``ardupilot.decode_target``; no
   SET_ACTUATOR_CONTROL_TARGET); a target dropped as invalid leaves angle control;

@@ -2,7 +2,8 @@
 
 - links: the UDP offboard link (local 14580 → 14540), as PX4 SITL's onboard instance;
 - commander ``Commander`` (PX4's modes, COM_OF_LOSS_T failsafe, land detector), onboard loops
-  ``OnboardLoops`` (PX4's rate, attitude and position controllers), parameters
+  ``failure_detector.Px4Onboard`` (PX4's rate, attitude and position controllers, with its failure
+  injection and failure detector), parameters
   ``Params.px4`` (PX4's names, integers bytewise);
 - HEARTBEAT autopilot MAV_AUTOPILOT_PX4, custom_mode PX4's main/sub mode;
 - setpoints: SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET, and SET_POSITION_TARGET_LOCAL_NED

@@ -34,6 +34,7 @@ from flight_common.environment import CELL_EMPTY_V, CELL_FULL_V, FaultParams
 from flight_common.types import VehicleState
 from mavlink_bridge.link import mavlink2 as mavlink
 
+from sitl_plant.autopilot.commander import InvalidCommand
 from sitl_plant.autopilot.params import INT32, REAL32, ParamDef
 from sitl_plant.physics.faults import Battery
 
@@ -180,7 +181,7 @@ HELD = {"hold_rates": "rates_held", "hold_position": "position_held"}
 def inject_failure(wf: WireFaults, settings: Px4FaultSettings, p, text) -> int:
     """MAV_CMD_INJECT_FAILURE as PX4's failure injection answers it (the MAV_RESULT)."""
     if not all(math.isfinite(v) for v in p[:3]):
-        return _M.MAV_RESULT_DENIED
+        raise InvalidCommand(f"MAV_CMD_INJECT_FAILURE({p[0]}, {p[1]}, {p[2]}): not finite")
     if settings.sys_failure_en != 1:
         text(_M.MAV_SEVERITY_WARNING, "Failure injection disabled (SYS_FAILURE_EN)")
         return _M.MAV_RESULT_DENIED
