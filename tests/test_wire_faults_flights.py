@@ -111,6 +111,9 @@ def test_px4_motor_off_in_an_offboard_torque_flight_is_disarmed_by_the_offboard_
         clock.until(lambda: clock.armed_s is not None and clock.boot_s >= clock.armed_s + 4.0)
         motor_off = (m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SYSTEM_MOTOR, m.FAILURE_TYPE_OFF, 1.0)
         assert command(c, *motor_off).result == m.MAV_RESULT_DENIED
+        t_denied = clock.boot_s
+        clock.until(lambda: clock.boot_s >= t_denied + 0.5)               # denied: it flies on
+        assert clock.disarmed_s is None and proc.poll() is None
         c.mav.param_set_send(1, 1, b"SYS_FAILURE_EN", int_to_wire(1), m.MAV_PARAM_TYPE_INT32)
         wait_msg(c, "PARAM_VALUE", lambda p: p.param_id == "SYS_FAILURE_EN")
         assert command(c, *motor_off).result == m.MAV_RESULT_ACCEPTED
