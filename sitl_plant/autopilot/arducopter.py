@@ -4,7 +4,8 @@ SITL on the wire, as ``sim_vehicle.py`` starts it (docs/ardupilot.md).
 - links: TCP SERIAL1 (5762, the companion computer's, with the offboard streams) and TCP
   SERIAL0 (5760, a ground station's);
 - commander ``ardupilot.ArduCommander`` (ArduCopter's modes, GUIDED take-off, GCS failsafe),
-  onboard loops ``ardu_loops.ArduOnboard`` (its attitude controller), parameters under its
+  onboard loops ``crash_check.ArduCopterOnboard`` (``ardu_loops.ArduOnboard``, its attitude
+  controller, with the SITL's SIM_* faults and the crash check), parameters under its
   names (integers C-cast);
 - SET_ATTITUDE_TARGET decoded as ArduCopter reads it (``ardupilot.decode_target``; no
   SET_ACTUATOR_CONTROL_TARGET); a target dropped as invalid leaves angle control;
@@ -39,7 +40,7 @@ from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
 
 from sitl_plant.autopilot import ardu_guided, ardu_guided_wire as wire
-from sitl_plant.autopilot.ardu_loops import ArduOnboard
+from sitl_plant.autopilot.crash_check import ArduCopterOnboard
 from sitl_plant.autopilot.endpoint import TcpEndpoint
 from sitl_plant.autopilot.gcs import GroundProtocols
 from sitl_plant.autopilot.intake import IgnoredSetpoint, Intake
@@ -110,6 +111,13 @@ class ArduCopterPersonality(Personality):
     gcs_streams = {**GCS_STREAMS, **GCS_OWN_RATES}
     mission_rules = ARDUPILOT_RULES       # item 0: home, as ArduPilot's mission always has it
     _commander = None                     # the commander built (the guided mission items need it)
+    home = (0.0, 0.0, 0.0)                # where SIM_GPS1_GLTCH's degrees are projected from
+
+    @classmethod
+    def from_options(cls, options) -> "ArduCopterPersonality":
+        p = cls()
+        p.home = options.home
+        return p
 
     def links(self, options, ids: tuple, stamps: dict) -> list:
         return [TcpEndpoint("serial1", options.serial1_port, self.offboard_streams, *ids, 0, stamps),
@@ -120,10 +128,10 @@ class ArduCopterPersonality(Personality):
         return self._commander
 
     def onboard(self, plant, gains, commander):
-        return ArduOnboard(plant, gains, commander)
+        return ArduCopterOnboard(plant, gains, commander, self.home)    # SIM_* faults, crash check
 
     def params(self, commander, onboard, system_id: int):
-        return Params(ardupilot.param_defs(commander, system_id), c_cast=True)
+        return Params(ardupilot.param_defs(commander, system_id) + onboard.param_defs(), c_cast=True)
 
     def intake(self, counters, options, limits, commander):
         def attitude(msg):

@@ -2,7 +2,8 @@
 
 - links: the UDP offboard link (local 14580 → 14540), as PX4 SITL's onboard instance;
 - commander ``Commander`` (PX4's modes, COM_OF_LOSS_T failsafe, land detector), onboard loops
-  ``OnboardLoops`` (PX4's rate, attitude and position controllers), parameters
+  ``failure_detector.Px4Onboard`` (PX4's rate, attitude and position controllers, with its failure
+  injection and failure detector), parameters
   ``Params.px4`` (PX4's names, integers bytewise);
 - HEARTBEAT autopilot MAV_AUTOPILOT_PX4, custom_mode PX4's main/sub mode;
 - setpoints: SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET, and SET_POSITION_TARGET_LOCAL_NED
@@ -23,9 +24,9 @@ from mavlink_bridge.messages import px4_custom_mode, px4_sw_version
 
 from sitl_plant.autopilot.commander import Commander
 from sitl_plant.autopilot.endpoint import UdpEndpoint
+from sitl_plant.autopilot.failure_detector import Px4Onboard
 from sitl_plant.autopilot.intake import Intake
 from sitl_plant.autopilot.missions import PX4_RULES
-from sitl_plant.autopilot.onboard import OnboardLoops
 from sitl_plant.autopilot.params import Params
 from sitl_plant.autopilot.personality import Personality
 from sitl_plant.autopilot.px4_setpoints import decode_global_int, decode_local_ned
@@ -63,10 +64,10 @@ class Px4Personality(Personality):
         return Commander(settings, **hooks)
 
     def onboard(self, plant, gains, commander):
-        return OnboardLoops(plant, gains, commander)
+        return Px4Onboard(plant, gains, commander)       # with failure injection and detection
 
     def params(self, commander, onboard, system_id: int):
-        return Params.px4(commander, onboard, system_id)
+        return Params(Params.px4(commander, onboard, system_id).defs + onboard.param_defs())
 
     def intake(self, counters, options, limits, commander):
         """PX4's intake, with the position targets: BODY_NED rotated by the attitude of the
