@@ -219,12 +219,14 @@ def _offboard_options(args, out: Path, spin_s: float):
     from gvac.offboard.node import OffboardOptions
     _positive("--mission-speed", args.mission_speed, "m/s")
     _positive("--command-deadline", args.command_deadline, "s")
+    _positive("--setpoints-timeout", args.setpoints_timeout, "s")
     return OffboardOptions(connect=args.connect, output=args.output, signing_key=_signing_key(args.signing_key),
                            tlog=out / "flight.tlog", log_csv=out / "log.csv", spin_s=spin_s,
                            command_deadline_s=args.command_deadline, takeover=not args.no_takeover,
                            from_ground=args.from_ground or args.mission,      # a mission: the law takes off
                            on_stop=args.on_stop, sysid=args.sysid, mission=args.mission,
                            mission_speed_mps=args.mission_speed,
+                           setpoints=args.setpoints, setpoints_timeout_s=args.setpoints_timeout,
                            **({"state_dir": Path(args.state_dir)} if args.state_dir else {}))
 
 

@@ -91,6 +91,12 @@ def _add_offboard_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--mission-speed", type=float, default=3.0, metavar="M/S",
                    help="--mission: the speed limit of its legs (default 3 m/s; an item's DO_CHANGE_SPEED "
                         "up to it)")
+    p.add_argument("--setpoints", default=None, metavar="URL",
+                   help="a second link (any --connect URL) on which a planner sends SET_POSITION_TARGET_LOCAL_NED, "
+                        "flown by GVAC's position loop as PX4's offboard mode takes them (docs/offboard.md)")
+    p.add_argument("--setpoints-timeout", type=float, default=0.5, metavar="S",
+                   help="--setpoints: none for this long of the vehicle's time and it holds its position "
+                        "(default 0.5 s, PX4's COM_OF_LOSS_T)")
     p.add_argument("--from-ground", action="store_true",
                    help="ArduPilot: fly the law from the ground after arming in GUIDED (as gvac sim "
                         "--autopilot ardupilot), not after a NAV_TAKEOFF hand-over")

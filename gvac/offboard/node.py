@@ -100,6 +100,8 @@ class OffboardOptions:
     mission_speed_mps: float = 3.0         # the mission's speed limit (mission_flight: why not 5)
     on_stop: str = "land"                  # SIGINT/SIGTERM in flight: land | hold | none
     sysid: int | None = None               # fly this system id (None: the first autopilot heard)
+    setpoints: str | None = None           # --setpoints URL: an upstream planner's link (gvac.offboard.setpoints)
+    setpoints_timeout_s: float = 0.5       # its setpoints stale after this (PX4 COM_OF_LOSS_T's meaning)
 
 
 @dataclass
@@ -111,9 +113,10 @@ class OffboardResult:
 class OffboardNode(PhaseHandlers, StartSequence):
     def __init__(self, vehicle: VehicleParams, controller: AnyControllerParams, scenario: ScenarioParams,
                  options: OffboardOptions, control_rate_hz: float, log=print, link=None,
-                 clock=time.monotonic):
+                 clock=time.monotonic, upstream_link=None):
         """``link``: the autopilot's link (None: a ``SocketLink`` to ``options.connect``);
-        ``clock``: monotonic seconds, for link supervision only."""
+        ``clock``: monotonic seconds, for link supervision only; ``upstream_link``: the
+        planner's (None: a ``SocketUpstream`` to ``options.setpoints`` if given)."""
         self.opt = options
         self.scenario = scenario
         if control_rate_hz > MAX_CONTROL_RATE_HZ:
@@ -132,7 +135,8 @@ class OffboardNode(PhaseHandlers, StartSequence):
         self.hover_thrust_n = vehicle.mass_kg * vehicle.gravity_mps2    # level hover
         # before any socket: this also rejects an unknown output
         self.ctrl = make_controller(controller, model, options.output)
-        self.reference = FlightReference(scenario, controller, model)     # the article's, or a path's loop
+        self.upstream = self._upstream(upstream_link, log, clock)          # --setpoints, or None
+        self.reference = FlightReference(scenario, controller, model, upstream=self.upstream)
         self.controller_params, self.mission = controller, None            # --mission: MissionProgress
         # what the vehicle delivered of the last setpoint (torque path, GVAC)
         self.report = VehicleReport(vehicle, options.output == "torque"
@@ -180,6 +184,19 @@ class OffboardNode(PhaseHandlers, StartSequence):
         self.stop_signals: list[int] = []          # SIGINT/SIGTERM received (request_stop)
         self._signals_taken = 0
         self.stop_outcome = ""
+
+    def _upstream(self, link, log, clock):
+        """--setpoints: the planner's link read into the reference (None without it)."""
+        if link is None and self.opt.setpoints is None:
+            return None
+        if self.opt.mission:
+            raise ValueError("--setpoints with --mission: fly the one or the other")
+        from gvac.offboard.setpoints import SetpointStream, SocketUpstream, check_timeout
+        check_timeout(self.opt.setpoints_timeout_s)          # before any socket
+        if link is None:
+            link = SocketUpstream(self.opt.setpoints, self.opt.source_system, self.opt.source_component,
+                                  self.opt.signing_key)
+        return SetpointStream(link, self.opt.setpoints_timeout_s, log, lambda: self.target, clock)
 
     def request_stop(self, signum: int) -> None:
         """A signal handler's call: the machine takes it at its next turn (``on_signal``)."""
@@ -259,10 +276,13 @@ class OffboardNode(PhaseHandlers, StartSequence):
                                     "link": self.delay.stats(), "settle_after_s": scen.settle_after_s,
                                     "control_rate_hz": self.control_rate_hz,
                                     "telemetry_rate_hz": self.measured_rate_hz, **metrics,
-                                    **({"mission": self.mission.report()} if self.mission else {})})
+                                    **({"mission": self.mission.report()} if self.mission else {}),
+                                    **({"setpoints": self.upstream.report()} if self.upstream else {})})
 
     def close(self) -> None:
         if self.sequence is not None:
             self.sequence.close(self.autopilot_armed)
         self.rows.close()
         self.link.close()
+        if self.upstream is not None:
+            self.upstream.close()

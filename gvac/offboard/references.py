@@ -7,15 +7,18 @@ the log records of it. Two kinds, as ``gvac.sim.flight`` flies them in process:
   the four channels' reference, once per sample. Taken over in the air, the path is joined
   from where the vehicle is: the offset of position and yaw at the start fades out over
   ``join_s`` with a 7th-order smoothstep (rest to rest to the jerk), so no step reaches the
-  position loop (a position step is what it cannot fly: docs/law.md §10).
+  position loop (a position step is what it cannot fly: docs/law.md §10);
+- with ``upstream`` (``--setpoints``, ``gvac.offboard.setpoints``): the path above (the
+  article's kind: a hover over the start point at its altitude) until the planner's first
+  setpoint, then the planner's setpoints joined (``setpoints_path``), read once per sample.
 """
 from __future__ import annotations
 
 from flight_common import frames
 from flight_common.types import FlatReference
 
-from gvac.common.scenario import reference_at, trajectory_of
-from gvac.common.trajectories import smoothstep
+from gvac.common.scenario import reference_at, start_altitude_m, trajectory_of
+from gvac.common.trajectories import Hover, smoothstep
 from gvac.law.registry import make_position_loop
 from gvac.offboard.takeover import JoinedReference
 
@@ -52,10 +55,13 @@ class JoinedPath:
 
 
 class FlightReference:
-    def __init__(self, scenario, controller_params, model, path=None):
-        """``path``: flown in place of the scenario's reference (``--mission``), or None."""
-        self.scenario = scenario
+    def __init__(self, scenario, controller_params, model, path=None, upstream=None):
+        """``path``: flown in place of the scenario's reference (``--mission``), or None;
+        ``upstream``: a ``SetpointStream`` whose setpoints are flown (``--setpoints``), or None."""
+        self.scenario, self.upstream = scenario, upstream
         self.path = path if path is not None else trajectory_of(scenario)
+        if self.path is None and upstream is not None:
+            self.path = Hover((0.0, 0.0, -start_altitude_m(scenario)), 0.0, scenario.duration_s)
         self.loop = make_position_loop(controller_params, model) if self.path is not None else None
         self.start(None, 0.0)
 
@@ -73,12 +79,16 @@ class FlightReference:
             d = tuple(x - r for x, r in zip(state.p_ned_m, f0.p_ned_m))
             d_yaw = frames.wrap_pi(frames.quat_to_euler(state.q_ned_frd)[2] - f0.yaw_rad)
             self.flown = JoinedPath(self.path, d, d_yaw, join_s)
+        if self.upstream is not None:
+            self.flown = self.upstream.attach(self.flown)
 
     def law(self, meas, t_s: float):
         """The reference the law flies at ``t_s`` from ``meas`` (one call per sample: a path's
         position loop advances)."""
         if self.loop is None:
             return self.ref_at(t_s)
+        if self.upstream is not None:
+            self.upstream.poll(t_s, meas)
         return self.loop.update(meas, self.flown.at(t_s))[0]
 
     def logged(self, t_s: float, law_ref):

@@ -1,0 +1,167 @@
+"""What the position loop flies under ``--setpoints``: the upstream planner's setpoints made a
+path continuous through snap (``SetpointPath``, a trajectory: ``at(t)``, ``duration_s``).
+
+Why not the setpoints as they come: GVAC's position loop cannot fly a position step (docs/law.md
+§10, "Not handled: position steps": a 1 m step in hover puts the vehicle on the ground). PX4's
+offboard mode takes steps and its cascade saturates (MPC_TILTMAX_AIR, MPC_XY_VEL_MAX); GVAC's
+loop has those limits too, and they are not enough for it. So each setpoint is joined:
+
+- the *target* of a setpoint received at t0 is its own extrapolation, τ = t − t0:
+  p + vτ + ½aτ², v + aτ, a (jerk and snap 0), yaw + yaw_rate·τ. What it does not set comes
+  from the reference at t0: a velocity setpoint's position, an acceleration setpoint's
+  position and velocity; a position setpoint without velocity is at rest; without a yaw the
+  reference's yaw is kept (PX4 holds the yaw), a yaw rate alone turns from it;
+- the reference is target + e(τ), e a 9th-degree polynomial over [0, T] that starts at the
+  difference (reference − target) in position, velocity, acceleration, jerk and snap (yaw to
+  its acceleration) and ends at 0 with its four derivatives: the reference is continuous
+  through snap at every setpoint, and is the target from t0 + T on;
+- T is the shortest of a ladder (0.2 s × 1.2ⁿ, up to 30 s) for which the join itself moves at
+  most ``JoinLimits``: 3 m/s horizontal (the --mission default, measured to fly within 7 mm),
+  1 m/s vertical (PX4 MPC_Z_V_AUTO_DN), 3 m/s² (MPC_ACC_HOR), 4 m/s³ (MPC_JERK_AUTO), yaw
+  45°/s (MPC_YAWRAUTO_MAX) — PX4 v1.13's defaults (src/modules/mc_pos_control/
+  mc_pos_control_params.c) for what its own trajectory generator flies — or, where the
+  difference itself starts above a limit (a velocity step), at most that start.
+A planner that streams a smooth path with its velocity (and acceleration) meets targets that
+differ from the reference by little, and the reference is its path within the joins.
+
+``hold(t)``: the target becomes the reference's position and yaw at t, at rest (joined the
+same way): before the first setpoint the scenario's path (``base``) is flown; a hold is where
+the flight goes when the setpoints stop (``gvac.offboard.setpoints``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flight_common import frames
+from flight_common.types import FlatReference
+
+ORDERS = 5                                   # position through snap joined
+GRID = np.linspace(0.0, 1.0, 65)             # where a join's peaks are looked for
+LADDER_S = 0.2 * 1.2 ** np.arange(0, 31)     # 0.2 s … 47 s: the join's durations tried
+MAX_JOIN_S = 30.0
+POWERS = np.arange(10)
+
+
+def _basis() -> np.ndarray:
+    """H[k, n]: the polynomial coefficients of dⁿH_k/dsⁿ, with H_k⁽ʲ⁾(0) = δ_jk and
+    H_k⁽ʲ⁾(1) = 0 for j < 5 (the 9th-degree Hermite basis on [0, 1])."""
+    A = np.zeros((10, 10))
+    for j in range(ORDERS):
+        A[j, j] = math.factorial(j)
+        for i in range(j, 10):
+            A[ORDERS + j, i] = math.factorial(i) / math.factorial(i - j)
+    H = np.zeros((ORDERS, ORDERS, 10))
+    for k in range(ORDERS):
+        c = np.linalg.solve(A, np.eye(10)[k])
+        for n in range(ORDERS):
+            H[k, n, :10 - n] = np.polynomial.polynomial.polyder(c, n) if n else c
+    return H
+
+
+H = _basis()
+B_GRID = np.stack([[np.polynomial.polynomial.polyval(GRID, H[k, n]) for k in range(ORDERS)]
+                   for n in range(ORDERS)])            # [n, k, s]
+
+
+@dataclass(frozen=True)
+class JoinLimits:
+    speed_mps: float = 3.0
+    vertical_speed_mps: float = 1.0
+    accel_mps2: float = 3.0
+    jerk_mps3: float = 4.0
+    yaw_rate_radps: float = math.radians(45.0)
+
+
+def _stack(f: FlatReference) -> np.ndarray:
+    """[k, d]: derivative k of (north, east, down, yaw); yaw's jerk and snap 0."""
+    pos = np.array([f.p_ned_m, f.v_ned_mps, f.a_ned_mps2, f.j_ned_mps3, f.s_ned_mps4], dtype=float)
+    yaw = np.array([f.yaw_rad, f.yaw_rate_radps, f.yaw_acc_radps2, 0.0, 0.0])
+    return np.column_stack([pos, yaw])
+
+
+def _flat(x: np.ndarray) -> FlatReference:
+    t = [tuple(float(c) for c in x[k, :3]) for k in range(ORDERS)]
+    return FlatReference(*t, yaw_rad=float(x[0, 3]), yaw_rate_radps=float(x[1, 3]), yaw_acc_radps2=float(x[2, 3]))
+
+
+def join_duration(D: np.ndarray, lim: JoinLimits) -> float:
+    """The shortest T of ``LADDER_S`` whose join from the difference ``D`` [k, d] stays within
+    ``lim`` (or within D's own start where that is above a limit); the longest tried if none."""
+    T = LADDER_S[LADDER_S <= MAX_JOIN_S]
+    W = T[:, None, None] ** (np.arange(ORDERS)[None, None, :] - np.arange(ORDERS)[None, :, None])   # [c, n, k]
+    e = np.einsum("nks,cnk,kd->cnsd", B_GRID, W, D)
+    checks = ((np.linalg.norm(e[:, 1, :, :2], axis=-1), lim.speed_mps, np.linalg.norm(D[1, :2])),
+              (np.abs(e[:, 1, :, 2]), lim.vertical_speed_mps, abs(D[1, 2])),
+              (np.linalg.norm(e[:, 2, :, :3], axis=-1), lim.accel_mps2, np.linalg.norm(D[2, :3])),
+              (np.linalg.norm(e[:, 3, :, :3], axis=-1), lim.jerk_mps3, np.linalg.norm(D[3, :3])),
+              (np.abs(e[:, 1, :, 3]), lim.yaw_rate_radps, abs(D[1, 3])))
+    ok = np.ones(len(T), dtype=bool)
+    for peak, limit, start in checks:
+        ok &= peak.max(axis=1) <= max(limit, start) * (1.0 + 1e-9)
+    return float(T[np.argmax(ok)] if ok.any() else T[-1])
+
+
+class SetpointPath:
+    """``base`` until the first setpoint; then each setpoint's target, joined (module docstring)."""
+
+    def __init__(self, base, limits: JoinLimits = JoinLimits()):
+        self.base, self.limits = base, limits
+        self.duration_s = base.duration_s
+        self.t0 = 0.0
+        self.target: np.ndarray | None = None     # [k, d] at t0, extrapolated
+        self.D: np.ndarray | None = None           # the join's start difference [k, d]
+        self.T = 0.0
+        self.joins: list[tuple[float, float]] = []   # (t0, T) of every join, for the tests and logs
+
+    def _target_at(self, t: float) -> np.ndarray:
+        if self.target is None:
+            return _stack(self.base.at(t))
+        tau, x = max(t - self.t0, 0.0), self.target
+        out = np.zeros((ORDERS, 4))
+        out[0] = x[0] + x[1] * tau + 0.5 * x[2] * tau * tau
+        out[1] = x[1] + x[2] * tau
+        out[2, :3] = x[2, :3]
+        out[0, 3], out[1, 3] = x[0, 3] + x[1, 3] * tau, x[1, 3]
+        return out
+
+    def _state(self, t: float) -> np.ndarray:
+        x = self._target_at(t)
+        tau = max(t - self.t0, 0.0)            # before t0 (a sample logged behind the horizon): at t0
+        if self.D is not None and tau < self.T:
+            b = (H @ (tau / self.T) ** POWERS) * self.scale      # [k, n]
+            x += b.T @ self.D
+        return x
+
+    def at(self, t_s: float) -> FlatReference:
+        return _flat(self._state(t_s))
+
+    def take(self, t_s: float, sp: FlatReference) -> None:
+        """A setpoint (NaN: not set; ``flight_common.position_targets``) received at ``t_s``."""
+        now = self._state(t_s)
+        x = np.zeros((ORDERS, 4))
+        p, v, a = (np.array(w, dtype=float) for w in (sp.p_ned_m, sp.v_ned_mps, sp.a_ned_mps2))
+        has_p, has_v, has_a = (bool(np.isfinite(w).all()) for w in (p, v, a))
+        x[0, :3] = p if has_p else now[0, :3]
+        x[1, :3] = v if has_v else (now[1, :3] if has_a and not has_p else 0.0)
+        x[2, :3] = a if has_a else 0.0
+        has_yaw, has_rate = math.isfinite(sp.yaw_rad), math.isfinite(sp.yaw_rate_radps)
+        x[1, 3] = sp.yaw_rate_radps if has_rate else 0.0
+        x[0, 3] = now[0, 3] + frames.wrap_pi(sp.yaw_rad - now[0, 3]) if has_yaw else now[0, 3]
+        self._join(t_s, now, x)
+
+    def hold(self, t_s: float) -> None:
+        """Hold where the reference is at ``t_s``, at rest."""
+        now = self._state(t_s)
+        x = np.zeros((ORDERS, 4))
+        x[0] = now[0]
+        self._join(t_s, now, x)
+
+    def _join(self, t_s: float, now: np.ndarray, x: np.ndarray) -> None:
+        self.t0, self.target = t_s, x
+        self.D = now - x
+        self.T = join_duration(self.D, self.limits)
+        self.scale = self.T ** (POWERS[:ORDERS, None] - POWERS[None, :ORDERS])     # T^(k−n) [k, n]
+        self.joins.append((t_s, self.T))
