@@ -83,7 +83,9 @@ class SetpointStream:
             self.say(f"[offboard] setpoints: none for {t_s - self.last_t:.2f} s (> {self.timeout_s:g} s) at "
                      f"t={t_s:.2f} s: holding the position")
         if t_s >= self.next_relay:
-            self.next_relay = t_s + 1.0 / RELAY_HZ
+            self.next_relay += 1.0 / RELAY_HZ            # the cadence kept, not the sample's
+            if self.next_relay <= t_s:
+                self.next_relay = t_s + 1.0 / RELAY_HZ
             p, v = state.p_ned_m, state.v_ned_mps
             self.link.mav.local_position_ned_send(int(max(t_s, 0.0) * 1000), *p, *v)
 
