@@ -22,7 +22,9 @@ loop has those limits too, and they are not enough for it. So each setpoint is j
   mc_pos_control_params.c) for what its own trajectory generator flies — or, where the
   difference itself starts above a limit (a velocity step), at most that start.
 A planner that streams a smooth path with its velocity (and acceleration) meets targets that
-differ from the reference by little, and the reference is its path within the joins.
+differ from the reference by little, and the reference is its path within the joins. A
+setpoint whose target is the one being flown (the same setpoint again, or a stream's next
+point on the same extrapolation, to ``SAME``) changes nothing: the join under way goes on.
 
 ``hold(t)``: the target becomes the reference's position and yaw at t, at rest (joined the
 same way): before the first setpoint the scenario's path (``base``) is flown; a hold is where
@@ -43,6 +45,7 @@ GRID = np.linspace(0.0, 1.0, 65)             # where a join's peaks are looked f
 LADDER_S = 0.2 * 1.2 ** np.arange(0, 31)     # 0.2 s … 47 s: the join's durations tried
 MAX_JOIN_S = 30.0
 POWERS = np.arange(10)
+SAME = 1e-6                                  # a setpoint whose target is within this of the one flown is that one
 
 
 def _basis() -> np.ndarray:
@@ -150,6 +153,8 @@ class SetpointPath:
         has_yaw, has_rate = math.isfinite(sp.yaw_rad), math.isfinite(sp.yaw_rate_radps)
         x[1, 3] = sp.yaw_rate_radps if has_rate else 0.0
         x[0, 3] = now[0, 3] + frames.wrap_pi(sp.yaw_rad - now[0, 3]) if has_yaw else now[0, 3]
+        if self.target is not None and np.allclose(x, self._target_at(t_s), rtol=0.0, atol=SAME):
+            return                                 # the target being flown, sent again: nothing changes
         self._join(t_s, now, x)
 
     def hold(self, t_s: float) -> None:
