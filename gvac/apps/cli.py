@@ -235,11 +235,12 @@ def cmd_bench(args) -> int:
 
     docs = None if args.docs is None else Path(args.docs)
     argv_text = "gvac bench " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else "gvac bench"
-    data = run(BenchOptions(Path(args.out), args.quick, docs, not args.no_progress), argv_text)
-    print((Path(args.out) / "BENCH.md").read_text().split("## Compute")[0])
-    print(f"wrote {args.out}/bench.json, {args.out}/BENCH.md, {args.out}/errors_*.png"
-          + ("" if args.quick or docs is None else f" and {docs}"))
-    return 0 if data["results"] else 1
+    data = run(BenchOptions(Path(args.out), args.quick, docs, not args.no_progress, args.paths), argv_text)
+    md = (Path(args.out) / "BENCH.md").read_text()
+    print(md if args.paths else md.split("## Compute")[0] + (md[md.index("## Paths"):] if "## Paths" in md else ""))
+    print(f"wrote {args.out}/bench.json, {args.out}/BENCH.md" + ("" if args.paths else f", {args.out}/errors_*.png")
+          + ("" if args.quick or args.paths or docs is None else f" and {docs}"))
+    return 0 if data["results"] or data.get("paths") else 1
 
 
 def cmd_campaign(args) -> int:

@@ -118,7 +118,10 @@ def _add_offboard_parser(sub) -> argparse.ArgumentParser:
 def _add_bench_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="every controller on every scenario, in process: figures and a report")
     p.add_argument("--out", default="out/bench")
-    p.add_argument("--quick", action="store_true", help="3 scenarios instead of 9 (under 2 minutes)")
+    p.add_argument("--quick", action="store_true", help="3 scenarios instead of 9, no paths (under 2 minutes)")
+    p.add_argument("--paths", action="store_true",
+                   help="only the path presets (figure8, -fast, -wind, -mismatch): tuned, pid and geometric, "
+                        "3-D position RMSE side by side (docs/paths.md)")
     p.add_argument("--docs", default=None, metavar="FILE",
                    help="the full run also writes its report here (e.g. docs/benchmarks.md); "
                         "without it nothing is written outside --out")

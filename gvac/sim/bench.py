@@ -13,6 +13,9 @@ Per controller × scenario × channel (bench.json ``results``):
 - ``saturated_fraction`` of control steps with that channel at its limit.
 Per controller (``compute``): the time of one control step, median and p99 [µs], measured on
 states recorded in a flight of the article's scenario.
+The path presets (``paths``: ``gvac.sim.bench_paths``; with a full run, not with ``--quick``;
+only them with ``--paths``): `tuned`, `pid` and `geometric` side by side,
+3-D position RMSE after settling, the issue's targets judged.
 """
 from __future__ import annotations
 
@@ -34,6 +37,7 @@ from gvac.law.registry import make_controller
 import gvac.common.config as config
 from gvac.common.metrics import LOG_COLUMNS
 from gvac.common.scenario import reference_at
+from gvac.sim.bench_paths import paths_part, run_paths_only
 from gvac.sim.flight import make_plant, simulate
 
 GVAC_TYPES = ("gvac-I", "gvac-II", "gvac-III", "gvac-IV", "gvac-V", "gvac-VI")
@@ -317,9 +321,12 @@ class BenchOptions:
     quick: bool = False
     docs: Path | None = None
     progress: bool = True
+    paths_only: bool = False       # --paths: the path presets alone
 
 
 def run(opts: BenchOptions, argv_text: str) -> dict:
+    if opts.paths_only:
+        return run_paths_only(opts, argv_text, machine())
     vehicle = config.load("vehicle", "default")
     scenarios = QUICK_SCENARIOS if opts.quick else SCENARIOS
     # every preset once, before anything runs (a bad one fails early)
@@ -353,14 +360,16 @@ def run(opts: BenchOptions, argv_text: str) -> dict:
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "command": argv_text, "quick": opts.quick, "controllers": list(CONTROLLERS),
             "scenarios": list(scenarios)}
+    paths_md = "" if opts.quick else "\n" + paths_part(opts, vehicle, data)
     (opts.out / "bench.json").write_text(json.dumps(data, indent=1) + "\n")
-    (opts.out / "BENCH.md").write_text(report({**data, "plots_here": True}, scenarios))
+    (opts.out / "BENCH.md").write_text(report({**data, "plots_here": True}, scenarios) + paths_md)
     if opts.docs is not None and not opts.quick:
         opts.docs.parent.mkdir(parents=True, exist_ok=True)
         # what follows KEEP_MARKER in the file (figures of other benchmarks) is kept
         old = opts.docs.read_text() if opts.docs.exists() else ""
         tail = old[old.index(KEEP_MARKER):] if KEEP_MARKER in old else ""
-        opts.docs.write_text(report({**data, "plots_here": False}, scenarios) + ("\n" + tail if tail else ""))
+        opts.docs.write_text(report({**data, "plots_here": False}, scenarios) + paths_md
+                             + ("\n" + tail if tail else ""))
     return data
 
 
