@@ -1,9 +1,12 @@
 """Paths flown in process by GVAC (`tuned`), the PX4-style cascade (`pid`) and Lee's geometric
-controller, side by side (issue 19 item 1; prints measured figures, asserts nothing).
+controller, side by side (issue 19 item 1; prints measured figures, asserts nothing): the
+15 s cases of tests/test_position.py. The scenario presets (`figure8`, `-fast`, `-wind`,
+`-mismatch`, 30 s each) are `gvac bench`'s (`gvac bench --paths`: gvac.sim.bench_paths).
 
     PYTHONPATH=. python bench/bench_paths.py [--json OUT.json] [--case NAME ...]
 
-Each case is a path of tests/path_cases.py (entered from rest above the take-off point)
+Each case is a path of tests/path_cases.py (gvac.common.trajectories' own, entered from rest
+above the take-off point)
 flown by ``gvac.sim.flight.simulate(..., trajectory=path)``: 15 s (17 s at 5 m/s), 1 kHz
 physics, 250 Hz control, torque output, sensor noise; the figure is the 3-D position RMSE
 over t ≥ settle [m], computed from the log's true position against the path's own

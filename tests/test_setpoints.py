@@ -249,3 +249,12 @@ def test_a_node_flies_the_planners_setpoints_and_reports_them(tmp_path):
     north = res.log[:, LOG_COLUMNS.index(PATH_COLUMNS[0])]          # the path's reference, north
     assert north[0] == 0.0 and 0.0 < north.max() < 0.3 and np.all(np.diff(north) >= -1e-12)
     assert link.closed
+
+
+def test_the_command_line_refuses_a_bad_timeout_and_setpoints_with_a_mission(tmp_path):
+    from sitl_helpers import gvac
+    r = gvac("offboard", "--setpoints", "udpin:127.0.0.1:0", "--setpoints-timeout", "0", "--out", str(tmp_path))
+    assert r.returncode == 2 and "--setpoints-timeout: must be > 0 s, got 0.0" in r.stderr
+    r = gvac("offboard", "--setpoints", "udpin:127.0.0.1:0", "--mission", "--connect", "udpin:127.0.0.1:0",
+             "--out", str(tmp_path))
+    assert r.returncode == 2 and "--setpoints with --mission" in r.stderr

@@ -9,7 +9,7 @@ the log records of it. Two kinds, as ``gvac.sim.flight`` flies them in process:
   ``join_s`` with a 7th-order smoothstep (rest to rest to the jerk), so no step reaches the
   position loop (a position step is what it cannot fly: docs/law.md §10);
 - with ``upstream`` (``--setpoints``, ``gvac.offboard.setpoints``): the path above (the
-  article's kind: a hover over the start point at its altitude) until the planner's first
+  article's kind: a hover over the local origin at its altitude) until the planner's first
   setpoint, then the planner's setpoints joined (``setpoints_path``), read once per sample.
 """
 from __future__ import annotations
