@@ -22,7 +22,8 @@ SET_POSITION_TARGET_LOCAL_NED, flown by GVAC's position loop as PX4's offboard m
   its offboard-loss failsafe, COM_OBL_ACT); a new setpoint is flown again from where the
   hold is. Each going stale is counted and said.
 - The planner gets this process's HEARTBEAT (1 Hz) and the vehicle's position as
-  LOCAL_POSITION_NED at ``RELAY_HZ`` of flight time (time_boot_ms: the flight's time), so that
+  LOCAL_POSITION_NED at ``RELAY_HZ`` of flight time (time_boot_ms: the flight's time; the
+  state the law acts on, so with delay compensation the one predicted), so that
   it can pace itself on the vehicle and not on its own clock (lockstep runs at its own pace).
 """
 from __future__ import annotations
@@ -141,15 +142,20 @@ class SocketUpstream:
     """The planner's link over a real transport (any URL ``--connect`` takes)."""
 
     def __init__(self, url: str, source_system: int = 255, source_component: int = 191, signing_key=None):
-        from mavlink_bridge.link import connect, receive
+        from mavlink_bridge.link import connect, mavutil, receive
         self.conn = connect(url, source_system=source_system, source_component=source_component,
                             signing_key=signing_key)
         self.mav, self._receive = self.conn.mav, receive
+        self.udp = isinstance(self.conn, mavutil.mavudp)
 
     def recv_all(self) -> list:
+        """What waits, never blocking: at most 16 reads a sample, so that a flood cannot stall the
+        law. UDP is read as the autopilot's link is (``mavlink_bridge.link.receive``); TCP and
+        serial by pymavlink's own non-blocking read (its ``recv_match`` with a timeout of 0
+        returns before it reads)."""
         out = []
-        for _ in range(16):                   # at most 16 reads a sample: a flood cannot stall the law
-            got = self._receive(self.conn, 0.0)
+        for _ in range(16):
+            got = self._receive(self.conn, 0.0) if self.udp else [m for m in (self.conn.recv_msg(),) if m]
             if not got:
                 break
             out.extend(got)
