@@ -204,7 +204,7 @@ def test_stale_setpoints_hold_and_bad_ones_are_counted_never_flown():
     link.queue(PLANNER.heartbeat_encode(18, 8, 0, 0, 4))
     s.poll(1.0, _state(1.0))
     assert s.counts == {"received": 4, "accepted": 1, "refused": 1, "invalid": 1, "other_kind": 0,
-                        "other_target": 1, "malformed": 0, "stale": 0}
+                        "other_target": 1, "malformed": 0, "stale": 0, "send_failed": 0}
     assert path.joins == [(1.0, pytest.approx(path.T))] and path.target[0, :3].tolist() == [2.0, 0.0, -2.0]
     for k in range(1, 26):                              # 0.5 s more: not yet stale (older than, not as old as)
         s.poll(1.0 + k * 0.02, _state(1.0 + k * 0.02))

@@ -210,6 +210,9 @@ def cmd_offboard(args) -> int:
     plot_tracking(res.log, out / "tracking.png",
                   f"gvac offboard ({args.output}): scenario {args.scenario}, controller {args.controller}")
     print_summary(metrics, out)
+    if "setpoints" in metrics:
+        from gvac.offboard.setpoints import summary_line
+        print(summary_line(metrics["setpoints"]))
     print(f"MAVLink telemetry log: {out}/flight.tlog")
     return 0
 

@@ -61,7 +61,7 @@ class SetpointStream:
         self.holding = False
         self.next_relay = 0.0
         self.counts = {"received": 0, "accepted": 0, "refused": 0, "invalid": 0, "other_kind": 0,
-                       "other_target": 0, "malformed": 0, "stale": 0}
+                       "other_target": 0, "malformed": 0, "stale": 0, "send_failed": 0}
         self.kinds: dict[str, int] = {}       # accepted, by PX4's input name
         self.reasons: dict[str, int] = {}     # refused or invalid, by the text
 
@@ -74,7 +74,10 @@ class SetpointStream:
     def poll(self, t_s: float, state) -> None:
         """Read what waits, at flight time ``t_s`` with the state flown (its attitude for
         MAV_FRAME_BODY_NED); then judge staleness; relay the position."""
-        self.heartbeat.tick()
+        try:
+            self.heartbeat.tick()
+        except OSError:
+            self.counts["send_failed"] += 1
         for msg in self.link.recv_all():
             self._take(msg, t_s, state.q_ned_frd)
         if self.last_t is not None and not self.holding and t_s - self.last_t > self.timeout_s:
@@ -87,8 +90,10 @@ class SetpointStream:
             self.next_relay += 1.0 / RELAY_HZ            # the cadence kept, not the sample's
             if self.next_relay <= t_s:
                 self.next_relay = t_s + 1.0 / RELAY_HZ
-            p, v = state.p_ned_m, state.v_ned_mps
-            self.link.mav.local_position_ned_send(int(max(t_s, 0.0) * 1000), *p, *v)
+            try:                                         # a planner gone (TCP closed) costs nothing
+                self.link.mav.local_position_ned_send(int(max(t_s, 0.0) * 1000), *state.p_ned_m, *state.v_ned_mps)
+            except OSError:
+                self.counts["send_failed"] += 1
 
     def _take(self, msg, t_s: float, q) -> None:
         kind = msg.get_type()
@@ -136,6 +141,16 @@ class SetpointStream:
 
     def close(self) -> None:
         self.link.close()
+
+
+def summary_line(report: dict) -> str:
+    """``gvac offboard``'s line about the planner's setpoints (metrics.json ``"setpoints"``)."""
+    dropped = ", ".join(f"{report[k]} {k.replace('_', ' ')}" for k in ("refused", "invalid", "other_target",
+                                                                        "other_kind", "malformed") if report[k])
+    return (f"setpoints: {report['accepted']} of {report['received']} flown"
+            + (f" ({', '.join(f'{n} {k}' for k, n in report['accepted_by_input'].items())})"
+               if report["accepted_by_input"] else "")
+            + f"; dropped: {dropped or 'none'}; stale {report['stale']} time(s), the position held")
 
 
 class SocketUpstream:
