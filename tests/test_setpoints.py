@@ -251,10 +251,14 @@ def test_a_node_flies_the_planners_setpoints_and_reports_them(tmp_path):
     assert link.closed
 
 
-def test_the_command_line_refuses_a_bad_timeout_and_setpoints_with_a_mission(tmp_path):
+def test_a_bad_timeout_and_setpoints_with_a_mission_are_refused_before_any_socket(tmp_path):
     from sitl_helpers import gvac
     r = gvac("offboard", "--setpoints", "udpin:127.0.0.1:0", "--setpoints-timeout", "0", "--out", str(tmp_path))
     assert r.returncode == 2 and "--setpoints-timeout: must be > 0 s, got 0.0" in r.stderr
-    r = gvac("offboard", "--setpoints", "udpin:127.0.0.1:0", "--mission", "--connect", "udpin:127.0.0.1:0",
-             "--out", str(tmp_path))
-    assert r.returncode == 2 and "--setpoints with --mission" in r.stderr
+    ap = FakeAutopilot(FakeClock())
+    for opts, why in ((OffboardOptions(setpoints="udpin:127.0.0.1:0", mission=True), "--setpoints with --mission"),
+                      (OffboardOptions(setpoints="udpin:127.0.0.1:0", setpoints_timeout_s=math.nan),
+                       "--setpoints-timeout nan")):
+        with pytest.raises(ValueError, match=why):
+            OffboardNode(config.load("vehicle", "default"), config.load("controller", "tuned"), scenario(), opts,
+                         250.0, log=lambda s: None, link=FakeLink(ap), clock=FakeClock())

@@ -108,7 +108,7 @@ def test_a_planner_flies_the_vehicle_through_its_setpoints_in_lockstep(tmp_path)
         r, met = _fly(tmp_path, sitl.port)
         sitl.stop()
     best = _check(tmp_path, r, met)
-    print("closest to each setpoint [m]:", best)
+    print("closest to each setpoint [m]:", best, "setpoints:", met["setpoints"])
 
 
 @pytest.mark.slow
@@ -130,7 +130,7 @@ def test_through_loss_and_jitter_in_real_time(tmp_path):
     best = _check(tmp_path, r, met)
     for st in lossy:                       # the impairment was there, both ways
         assert st["down"]["dropped"] > 0 and st["up"]["dropped"] > 0, st
-    print("closest to each setpoint [m]:", best)
+    print("closest to each setpoint [m]:", best, "setpoints:", met["setpoints"])
 
 
 if __name__ == "__main__":
