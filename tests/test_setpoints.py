@@ -262,3 +262,21 @@ def test_a_bad_timeout_and_setpoints_with_a_mission_are_refused_before_any_socke
         with pytest.raises(ValueError, match=why):
             OffboardNode(config.load("vehicle", "default"), config.load("controller", "tuned"), scenario(), opts,
                          250.0, log=lambda s: None, link=FakeLink(ap), clock=FakeClock())
+
+
+def test_joined_in_the_air_the_vehicle_holds_where_it_is_until_the_first_setpoint():
+    """A take-over (or ArduPilot's hand-over) with the article's hover: held where the law
+    found the vehicle, not flown back to the hover over the origin; from the ground, the hover."""
+    from flight_common import frames
+    from gvac.law.params import vehicle_model
+    from gvac.offboard.references import FlightReference
+    q = frames.euler_to_quat(0.0, 0.0, 0.3)
+    here = VehicleState(0.0, (5.0, 3.0, -4.0), (0.0, 0.0, 0.0), q, (0.0, 0.0, 0.0))
+    ref = FlightReference(scenario(), config.load("controller", "tuned"),
+                          vehicle_model(config.load("vehicle", "default")),
+                          upstream=SetpointStream(FakeUpstream(), clock=lambda: 0.0))
+    ref.start(here, 3.0)
+    f = ref.flown.at(1.0)
+    assert f.p_ned_m == pytest.approx((5.0, 3.0, -4.0), abs=1e-12) and f.yaw_rad == pytest.approx(0.3, abs=1e-12)
+    ref.start(None, 3.0)
+    assert ref.flown.at(1.0).p_ned_m == (0.0, 0.0, -scenario().reference.altitude_m)

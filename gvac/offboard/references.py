@@ -8,9 +8,10 @@ the log records of it. Two kinds, as ``gvac.sim.flight`` flies them in process:
   from where the vehicle is: the offset of position and yaw at the start fades out over
   ``join_s`` with a 7th-order smoothstep (rest to rest to the jerk), so no step reaches the
   position loop (a position step is what it cannot fly: docs/law.md §10);
-- with ``upstream`` (``--setpoints``, ``gvac.offboard.setpoints``): the path above (the
-  article's kind: a hover over the local origin at its altitude) until the planner's first
-  setpoint, then the planner's setpoints joined (``setpoints_path``), read once per sample.
+- with ``upstream`` (``--setpoints``, ``gvac.offboard.setpoints``): the path above until the
+  planner's first setpoint (for the article's kind a hover: over the local origin at its
+  altitude from the ground, where the vehicle is when the law joins it in the air), then the
+  planner's setpoints joined (``setpoints_path``), read once per sample.
 """
 from __future__ import annotations
 
@@ -60,7 +61,8 @@ class FlightReference:
         ``upstream``: a ``SetpointStream`` whose setpoints are flown (``--setpoints``), or None."""
         self.scenario, self.upstream = scenario, upstream
         self.path = path if path is not None else trajectory_of(scenario)
-        if self.path is None and upstream is not None:
+        self.hold_here = self.path is None and upstream is not None      # --setpoints, the article's kind
+        if self.hold_here:
             self.path = Hover((0.0, 0.0, -start_altitude_m(scenario)), 0.0, scenario.duration_s)
         self.loop = make_position_loop(controller_params, model) if self.path is not None else None
         self.start(None, 0.0)
@@ -80,6 +82,9 @@ class FlightReference:
             d_yaw = frames.wrap_pi(frames.quat_to_euler(state.q_ned_frd)[2] - f0.yaw_rad)
             self.flown = JoinedPath(self.path, d, d_yaw, join_s)
         if self.upstream is not None:
+            if self.hold_here and state is not None:       # joined in the air: hold where it is
+                yaw = frames.quat_to_euler(state.q_ned_frd)[2]
+                self.flown = Hover(state.p_ned_m, yaw, self.scenario.duration_s)
             self.flown = self.upstream.attach(self.flown)
 
     def law(self, meas, t_s: float):

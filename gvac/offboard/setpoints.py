@@ -17,7 +17,8 @@ SET_POSITION_TARGET_LOCAL_NED, flown by GVAC's position loop as PX4's offboard m
   on the vehicle's clock as PX4 measures it on its own): no accepted setpoint for
   ``timeout_s`` (``--setpoints-timeout``, 0.5 s as PX4's default). Decision: before the first
   setpoint the scenario's path is flown (with the article's ``hover``, the default: a hover
-  over the local origin at its altitude); when stale, the vehicle holds the reference's
+  over the local origin at its altitude, or where the vehicle is when the law joins it in
+  the air: a take-over, ArduPilot's take-off hand-over); when stale, the vehicle holds the reference's
   position and yaw at that moment, at rest (it never drops; PX4 would leave offboard for
   its offboard-loss failsafe, COM_OBL_ACT); a new setpoint is flown again from where the
   hold is. Each going stale is counted and said.

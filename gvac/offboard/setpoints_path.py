@@ -71,6 +71,7 @@ B_GRID = np.stack([[np.polynomial.polynomial.polyval(GRID, H[k, n]) for k in ran
 
 @dataclass(frozen=True)
 class JoinLimits:
+    """What a join itself may move at most (module docstring: PX4 v1.13's defaults)."""
     speed_mps: float = 3.0
     vertical_speed_mps: float = 1.0
     accel_mps2: float = 3.0
