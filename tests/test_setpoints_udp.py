@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 import time
@@ -95,10 +96,10 @@ def _check(tmp_path, r, met):
     track = _vehicle_positions(tmp_path / "o" / "flight.tlog")
     best = _reached_in_order(track)
     assert max(best) < REACH_M, best
-    t_end = track[-1][0]
-    last = [q for t, q in track if SILENT_S + 1.5 < t - track[0][0] < DURATION_S - 0.1]
-    # held after the silence: where the last setpoint was, never down (altitude kept)
-    assert last and max(math.dist(q, SEQUENCE[-1][1]) for q in last) < REACH_M, (t_end, last[-3:])
+    t_start = float(re.search(r"flying the scenario from t=([0-9.]+) s", r.stdout).group(1))
+    last = [q for t, q in track if SILENT_S + 1.0 < t - t_start < DURATION_S - 0.1]
+    # held after the silence (flight time): where the last setpoint was, never down (altitude kept)
+    assert len(last) > 200 and max(math.dist(q, SEQUENCE[-1][1]) for q in last) < REACH_M, last[-3:]
     return best
 
 
