@@ -210,6 +210,9 @@ def cmd_offboard(args) -> int:
     plot_tracking(res.log, out / "tracking.png",
                   f"gvac offboard ({args.output}): scenario {args.scenario}, controller {args.controller}")
     print_summary(metrics, out)
+    if "setpoints" in metrics:
+        from gvac.offboard.setpoints import summary_line
+        print(summary_line(metrics["setpoints"]))
     print(f"MAVLink telemetry log: {out}/flight.tlog")
     return 0
 
@@ -219,12 +222,14 @@ def _offboard_options(args, out: Path, spin_s: float):
     from gvac.offboard.node import OffboardOptions
     _positive("--mission-speed", args.mission_speed, "m/s")
     _positive("--command-deadline", args.command_deadline, "s")
+    _positive("--setpoints-timeout", args.setpoints_timeout, "s")
     return OffboardOptions(connect=args.connect, output=args.output, signing_key=_signing_key(args.signing_key),
                            tlog=out / "flight.tlog", log_csv=out / "log.csv", spin_s=spin_s,
                            command_deadline_s=args.command_deadline, takeover=not args.no_takeover,
                            from_ground=args.from_ground or args.mission,      # a mission: the law takes off
                            on_stop=args.on_stop, sysid=args.sysid, mission=args.mission,
                            mission_speed_mps=args.mission_speed,
+                           setpoints=args.setpoints, setpoints_timeout_s=args.setpoints_timeout,
                            **({"state_dir": Path(args.state_dir)} if args.state_dir else {}))
 
 
@@ -233,11 +238,12 @@ def cmd_bench(args) -> int:
 
     docs = None if args.docs is None else Path(args.docs)
     argv_text = "gvac bench " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else "gvac bench"
-    data = run(BenchOptions(Path(args.out), args.quick, docs, not args.no_progress), argv_text)
-    print((Path(args.out) / "BENCH.md").read_text().split("## Compute")[0])
-    print(f"wrote {args.out}/bench.json, {args.out}/BENCH.md, {args.out}/errors_*.png"
-          + ("" if args.quick or docs is None else f" and {docs}"))
-    return 0 if data["results"] else 1
+    data = run(BenchOptions(Path(args.out), args.quick, docs, not args.no_progress, args.paths), argv_text)
+    md = (Path(args.out) / "BENCH.md").read_text()
+    print(md if args.paths else md.split("## Compute")[0] + (md[md.index("## Paths"):] if "## Paths" in md else ""))
+    print(f"wrote {args.out}/bench.json, {args.out}/BENCH.md" + ("" if args.paths else f", {args.out}/errors_*.png")
+          + ("" if args.quick or args.paths or docs is None else f" and {docs}"))
+    return 0 if data["results"] or data.get("paths") else 1
 
 
 def cmd_campaign(args) -> int:
