@@ -218,18 +218,33 @@ class Telemetry:
         return mav.highres_imu_encode(self._t_us(), *acc, *s.omega_frd_radps, 0.21, 0.0, 0.42,
                                       1013.25 - 0.12 * (-s.p_ned_m[2]), 0.0, -s.p_ned_m[2], 25.0, 0x1FFF, 0)
 
+    def _pack(self) -> tuple:
+        """(voltage [V], current [A], charge [0–1], drawn [A·h], cells) of the battery fault's
+        pack (a scenario's, or one the wire put in: ``sim_faults``); without one, PX4 SITL's
+        fixed 16.2 V 4S pack at 10 A, full, its draw unknown (None: −1 on the wire)."""
+        b = getattr(self.plant.faults, "battery", None)
+        if b is None:
+            return BATTERY_MV / 1000, 10.0, 1.0, None, 4
+        drawn = (b.f.state_of_charge - b.soc) * b.f.capacity_ah
+        return b.voltage, b.current, b.soc, max(drawn, 0.0), b.f.cells
+
     def _sys_status(self, mav):
         # present, enabled and healthy: the SITL's sensors are simulated and never fail; the
         # pre-arm bit as PX4's commander sets it (healthy when arming would pass, and when
         # armed), which MAVSDK reads as Health.is_armable
         ok = PREARM if self.commander.armed or not self.commander.failsafe else 0
+        v, i, soc, _, _ = self._pack()
         return mav.sys_status_encode(SENSORS | PREARM, SENSORS | PREARM, SENSORS | ok, 100,
-                                     BATTERY_MV, 1000, 100, 0, 0, 0, 0, 0, 0)
+                                     int(round(v * 1000)), int(round(i * 100)), int(round(soc * 100)),
+                                     0, 0, 0, 0, 0, 0)
 
     def _battery(self, mav):
-        cell = BATTERY_MV // 4
+        v, i, soc, drawn, cells = self._pack()
+        cell = int(round(v * 1000 / cells))
         return mav.battery_status_encode(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
-                                         2500, [cell] * 4 + [65535] * 6, 1000, -1, -1, 100)
+                                         2500, [cell] * cells + [65535] * (10 - cells), int(round(i * 100)),
+                                         -1 if drawn is None else int(round(drawn * 1000)), -1,
+                                         int(round(soc * 100)))
 
     def _gps_raw(self, mav):
         s = self.measurement()
