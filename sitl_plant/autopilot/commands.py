@@ -41,6 +41,7 @@ class CommandHandling:
             mavlink.MAV_CMD_REQUEST_MESSAGE: lambda p: self.cmd_request_message(link, p),
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self.cmd_request_message(
                 link, [float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)]),
+            **self.personality.command_handlers(self, msg),
         }.get(cmd)
         if handler is None:
             self.ack(link, cmd, mavlink.MAV_RESULT_UNSUPPORTED, msg)

@@ -35,6 +35,8 @@ class GroundProtocols:
         self.home, self.steps, self.phys_hz, self.refuse_rates = home, steps, phys_hz, refuse_rates
         rules = personality.mission_rules if personality is not None else PX4_RULES
         self.missions = MissionProtocol(rules, home=home, log=log)
+        if personality is not None:
+            personality.missions_ready(self.missions)
         extra = personality.gcs_handlers() if personality is not None else {}
         self.handlers = {
             "PARAM_REQUEST_LIST": GroundProtocols.param_list, "PARAM_REQUEST_READ": GroundProtocols.param_read,

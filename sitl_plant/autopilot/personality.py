@@ -67,6 +67,18 @@ class Personality(ABC):
         link, msg) → bool (False: invalid, counted)."""
         return {}
 
+    def command_handlers(self, server, msg) -> dict[int, Callable]:
+        """Commands taken beyond the shared ones: MAV_CMD → handler(params) → MAV_RESULT (``msg``:
+        the COMMAND_LONG / COMMAND_INT, for what its frame says)."""
+        return {}
+
+    def encoders(self, telemetry) -> dict[int, Callable]:
+        """Messages sent beyond the shared ones: message id → encoder(mav) → message or None."""
+        return {}
+
+    def missions_ready(self, missions) -> None:
+        """The mission protocol's lists exist (``missions.MissionProtocol``)."""
+
     def describe(self, links: list, options) -> str:
         """Where its links listen, for the start-up line."""
         return ""

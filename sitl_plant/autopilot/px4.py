@@ -14,24 +14,30 @@
 - AUTOPILOT_VERSION claims what is implemented: MAVLink 2, COMMAND_INT, SET_ATTITUDE_TARGET,
   SET_POSITION_TARGET_LOCAL_NED, SET_POSITION_TARGET_GLOBAL_INT, MISSION_INT (missions are
   stored, ``missions``; flown by ``gvac offboard --mission``, not in AUTO mode), PARAM_ENCODE_BYTEWISE
-  (no FTP: this SITL NAKs every FTP request).
+  (no FTP: this SITL NAKs every FTP request);
+- beyond arm / take-off / land / RTL, the commands MAVSDK's Action plugin sends to PX4:
+  MAV_CMD_DO_REPOSITION (goto: Hold at that place) and MAV_CMD_DO_ORBIT, and the geofence
+  uploaded with the mission protocol enforced with GF_ACTION (``px4_commands``, ``orbit``,
+  ``geofence``); ORBIT_EXECUTION_STATUS at 2 Hz while orbiting, as PX4 v1.15's mavlink_main.cpp
+  streams it.
 """
 from __future__ import annotations
 
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import px4_custom_mode, px4_sw_version
 
-from sitl_plant.autopilot.commander import Commander
 from sitl_plant.autopilot.endpoint import UdpEndpoint
 from sitl_plant.autopilot.intake import Intake
 from sitl_plant.autopilot.missions import PX4_RULES
-from sitl_plant.autopilot.onboard import OnboardLoops
 from sitl_plant.autopilot.params import Params
 from sitl_plant.autopilot.personality import Personality
+from sitl_plant.autopilot.px4_commands import (
+    Px4Commander, Px4OnboardLoops, command_handlers, command_params, orbit_status_encode)
 from sitl_plant.autopilot.px4_setpoints import decode_global_int, decode_local_ned
 from sitl_plant.autopilot.streams import GCS_STREAMS, OFFBOARD_STREAMS
 
 _TARGET = mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
+_ORBIT = mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS
 
 # PX4 v1.13.3 (FIRMWARE_VERSION_TYPE_OFFICIAL): the last PX4 that takes SET_ACTUATOR_CONTROL_TARGET,
 # which this SITL takes (v1.14 removed it); another version is reported with gvac sitl --px4-version
@@ -44,29 +50,44 @@ PX4_UID = 0x4756414300000001
 
 class Px4Personality(Personality):
     name = "px4"
-    offboard_streams = {**OFFBOARD_STREAMS, _TARGET: 10.0}
-    gcs_streams = {**GCS_STREAMS, _TARGET: 1.0}
+    offboard_streams = {**OFFBOARD_STREAMS, _TARGET: 10.0, _ORBIT: 2.0}
+    gcs_streams = {**GCS_STREAMS, _TARGET: 1.0, _ORBIT: 2.0}
     mission_rules = PX4_RULES
 
-    def __init__(self, version: tuple[int, int, int] = PX4_DEFAULT_VERSION):
+    def __init__(self, version: tuple[int, int, int] = PX4_DEFAULT_VERSION,
+                 home: tuple[float, float, float] = (47.397742, 8.545594, 488.0)):
         self.flight_sw_version = px4_sw_version(*version)    # what AUTOPILOT_VERSION reports
+        self.home = home
+        self.missions = None                 # the mission protocol's lists, once they exist
 
     @classmethod
     def from_options(cls, options) -> "Px4Personality":
-        return cls(options.px4_version)
+        return cls(options.px4_version, options.home)
+
+    def missions_ready(self, missions) -> None:
+        self.missions = missions
+
+    def _fence_items(self) -> list:
+        return self.missions.lists[mavlink.MAV_MISSION_TYPE_FENCE] if self.missions is not None else []
 
     def links(self, options, ids: tuple, stamps: dict) -> list:
         return [UdpEndpoint("offboard", options.offboard_local_port, options.offboard_remote,
                             self.offboard_streams, *ids, 0, stamps)]
 
     def commander(self, settings, hooks: dict):
-        return Commander(settings, **hooks)
+        return Px4Commander(settings, self.home, self._fence_items, **hooks)
 
     def onboard(self, plant, gains, commander):
-        return OnboardLoops(plant, gains, commander)
+        return Px4OnboardLoops(plant, gains, commander)
 
     def params(self, commander, onboard, system_id: int):
-        return Params.px4(commander, onboard, system_id)
+        return Params(Params.px4(commander, onboard, system_id).defs + command_params(commander))
+
+    def command_handlers(self, server, msg) -> dict:
+        return command_handlers(server.commander, msg, self.home[2])
+
+    def encoders(self, telemetry) -> dict:
+        return {_ORBIT: lambda mav: orbit_status_encode(mav, telemetry._t_us(), telemetry.commander)}
 
     def intake(self, counters, options, limits, commander):
         """PX4's intake, with the position targets: BODY_NED rotated by the attitude of the

@@ -170,6 +170,8 @@ class Telemetry:
             M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: lambda mav: position_target_local_encode(
                 mav, self._t_ms(), *self.onboard.flown_position()),
         }
+        if personality is not None:
+            self.encoders.update(personality.encoders(self))
 
     def measurement(self):
         """The sensors' sample of this instant (one noise draw per instant)."""
@@ -200,7 +202,8 @@ class Telemetry:
         if mid in STATE_MSGS:
             return [self.state_msgs(mav)[STATE_MSGS[mid]]]
         encode = self.encoders.get(mid)
-        return [] if encode is None else [encode(mav)]
+        msg = None if encode is None else encode(mav)
+        return [] if msg is None else [msg]
 
     # ------------------------------------------------------------------ one message each
     def _t_ms(self) -> int:

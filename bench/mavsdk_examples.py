@@ -1,0 +1,112 @@
+"""MAVSDK-Python's own examples as an acceptance suite: each against a fresh ``gvac sitl
+--realtime`` on PX4 SITL's default ports (the examples connect to ``udpin://0.0.0.0:14540``);
+prints each one's exit status, wall time and the lines of its output that say something
+failed, then a table. Asserts nothing: the table is recorded in docs/px4.md.
+
+    python bench/mavsdk_examples.py EXAMPLES_DIR [--python PY] [--only a,b] [--timeout S] [--json FILE]
+
+The examples are not part of this repository: fetch MAVSDK-Python and pass its ``examples/``
+(unmodified). They use the gRPC API of ``mavsdk<4`` (``from mavsdk import System``); the
+native ``mavsdk`` 4.x the tests use refuses those imports, so run them with a Python that has
+``mavsdk<4`` (``python -m venv /tmp/mavsdk3 && /tmp/mavsdk3/bin/pip install 'mavsdk<4'``,
+then ``--python /tmp/mavsdk3/bin/python``).
+
+An example that never ends by itself (goto.py loops "Staying connected" for ever) is stopped
+with SIGINT at ``--timeout`` and reported as ``timeout``; the SITL's stats (mode, armed,
+counters) are printed beside it, so what it did can still be judged.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+EXAMPLES = ["takeoff_and_land", "telemetry_takeoff_and_land", "firmware_version", "all_params",
+            "offboard_attitude", "offboard_position_ned", "offboard_velocity_ned", "offboard_velocity_body",
+            "offboard_position_velocity_ned", "goto", "do_orbit", "geofence", "mission", "mission_raw",
+            "failure_injection"]
+FAILURE = re.compile(r"Traceback|Error|error:|failed|FAILED|denied|DENIED|Exception|rejected", re.I)
+
+
+def start_sitl(tmp: Path, name: str):
+    stats = tmp / f"{name}_sitl.json"
+    log = open(tmp / f"{name}_sitl.log", "w")
+    cmd = [sys.executable, "-m", "gvac", "sitl", "--realtime", "--no-realtime-priority", "--stats-out", str(stats)]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT), stats, log
+
+
+def stop(proc, timeout: float = 10.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def run_one(py: str, path: Path, timeout_s: float, tmp: Path) -> dict:
+    """One example against a SITL of its own: exit status, output's failure lines, SITL stats."""
+    sitl, stats_path, log = start_sitl(tmp, path.stem)
+    time.sleep(2.0)                       # the SITL binds and says hello first
+    t0 = time.monotonic()
+    ex = subprocess.Popen([py, str(path)], cwd=path.parent, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True)
+    try:
+        out, _ = ex.communicate(timeout=timeout_s)
+        status = ex.returncode
+    except subprocess.TimeoutExpired:
+        stop(ex)
+        out, _ = ex.communicate()
+        status = "timeout"
+    wall = time.monotonic() - t0
+    stop(sitl)
+    log.close()
+    stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+    fails = [ln for ln in out.splitlines() if FAILURE.search(ln) and "FutureWarning" not in ln]
+    return {"example": path.stem, "status": status, "wall_s": round(wall, 1), "failures": fails[:8],
+            "sitl": {k: stats.get(k) for k in ("sim_time_s", "armed", "flight_mode", "rejected")},
+            "tail": out.splitlines()[-6:]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("examples_dir", type=Path)
+    ap.add_argument("--python", default=sys.executable, help="a Python with mavsdk<4 (the gRPC API)")
+    ap.add_argument("--only", default="", help="comma-separated example names (default: the 15 of the list)")
+    ap.add_argument("--timeout", type=float, default=150.0, help="seconds an example may run")
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+    names = [n for n in a.only.split(",") if n] or EXAMPLES
+    rows = []
+    with tempfile.TemporaryDirectory() as td:
+        for name in names:
+            path = a.examples_dir / f"{name}.py"
+            if not path.exists():
+                print(f"{name}: no such file {path}", file=sys.stderr)
+                continue
+            row = run_one(a.python, path, a.timeout, Path(td))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print(f"\n{'example':32s} {'status':>8s} {'wall s':>7s}  failures")
+    for r in rows:
+        print(f"{r['example']:32s} {str(r['status']):>8s} {r['wall_s']:7.1f}  {len(r['failures'])}"
+              f"  {r['failures'][0][:80] if r['failures'] else ''}")
+    clean = sum(1 for r in rows if r["status"] == 0 and not r["failures"])
+    print(f"{clean} of {len(rows)} exit 0 with no failure in their output")
+    if a.json:
+        a.json.write_text(json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

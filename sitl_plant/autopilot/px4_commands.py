@@ -1,0 +1,247 @@
+"""The PX4 personality's commander beyond arm / take-off / land: MAV_CMD_DO_REPOSITION (goto:
+Hold at a place), MAV_CMD_DO_ORBIT, and the geofence with GF_ACTION; and the onboard loops
+that fly their setpoints with PX4's position control. Pure (sim time from ``now()``).
+
+Read in PX4-Autopilot (the v1.14/v1.15 line's stored copies):
+- src/modules/commander/Commander.cpp ``handle_command``: DO_REPOSITION needs param2's bit 0
+  (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) and no other bit, else UNSUPPORTED; then the mode
+  becomes AUTO_LOITER (Hold), ACCEPTED, armed or not. DO_ORBIT switches to the Orbit mode
+  (POSCTL with sub mode ORBIT on the wire). Decision: an orbit is TEMPORARILY_REJECTED while
+  disarmed (PX4's mode switch would be taken, and the vehicle would sit on the ground).
+- src/modules/navigator/navigator_main.cpp (DO_REPOSITION, only while armed): param4 yaw (NaN:
+  keep the heading; PX4's MPC_YAW_MODE 0 would face the target: decision, the heading is
+  kept), param5/6 lat/lon with param7 altitude AMSL (NaN: the current altitude); lat/lon NaN
+  but altitude or yaw given: the place of the current setpoint; all three NaN: stop at the
+  braking point (``preproject_stop_point``: p + v|v|/(2·MPC_ACC_HOR)); param1 > 0 the ground
+  speed, else MPC_XY_CRUISE. A target outside the geofence (GF_ACTION not 0) is not taken,
+  "Reposition is outside geofence", as v1.15's navigator says.
+- COMMAND_INT: x, y in 1e7 degrees (INT32_MAX both: not given, NaN), z in the frame's altitude:
+  MAV_FRAME_GLOBAL(_INT) AMSL, GLOBAL_RELATIVE_ALT(_INT) above home; another frame is an
+  invalid field (DENIED, counted). COMMAND_LONG: param5/6 degrees, param7 AMSL.
+- the geofence (``geofence``): checked every 200 ms while armed and in the air, in every mode
+  (OFFBOARD too, as PX4's failsafe does); a new breach says "Geofence breached: <why>" and does
+  GF_ACTION: 1 says only that, 2 holds where the breach was found (AUTO.LOITER), 3 returns
+  (AUTO.RTL), 5 lands (AUTO.LAND); arming is denied outside the fence (GF_ACTION ≥ 2), as
+  PX4's geofence arming check.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from flight_common import frames
+from mavlink_bridge.link import mavlink2 as mavlink
+from mavlink_bridge.messages import MAIN_POSCTL
+
+from sitl_plant.autopilot.commander import LAND, LOITER, Commander, InvalidCommand
+from sitl_plant.autopilot.geofence import GeofenceWatch, breach
+from sitl_plant.autopilot.onboard import OnboardLoops
+from sitl_plant.autopilot.orbit import FRONT_TO_CENTER, UNCHANGED, OrbitTask
+from sitl_plant.autopilot.params import INT32, REAL32, ParamDef, ParamError
+from sitl_plant.autopilot.px4_goto import LineTask, Speeds
+
+M = mavlink
+SUB_POSCTL_ORBIT = 1                    # PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT
+ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT)
+CHANGE_MODE = M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+INT32_MAX = 2**31 - 1
+NAN = math.nan
+GLOBAL_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+GLOBAL_RELATIVE = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+
+
+def _fin(*v) -> bool:
+    return all(math.isfinite(x) for x in v)
+
+
+def place_of(msg, p, home_alt_m: float) -> tuple[float, float, float]:
+    """(lat, lon [deg], altitude AMSL [m]) of a COMMAND_INT / COMMAND_LONG, NaN where not given."""
+    if msg.get_type() != "COMMAND_INT":
+        lat, lon, alt = p[4], p[5], p[6]
+    else:
+        if msg.frame not in GLOBAL_AMSL + GLOBAL_RELATIVE:
+            raise InvalidCommand(f"command {msg.command}: frame {msg.frame} is not a global frame")
+        given = not (msg.x == INT32_MAX and msg.y == INT32_MAX)
+        lat, lon = (msg.x * 1e-7, msg.y * 1e-7) if given else (NAN, NAN)
+        alt = msg.z + home_alt_m if msg.frame in GLOBAL_RELATIVE else msg.z
+    if _fin(lat, lon) and not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
+        raise InvalidCommand(f"command {msg.command}: lat {lat}, lon {lon} is not on the earth")
+    if math.isinf(alt) or (_fin(alt) and abs(alt) > 1e5):
+        raise InvalidCommand(f"command {msg.command}: altitude {alt} m is not one")
+    return lat, lon, alt
+
+
+class Px4Commander(Commander):
+    """PX4's commander with Hold-at-a-place, Orbit and the geofence (``home``: lat, lon [deg],
+    alt AMSL [m] of the local origin; ``fence_items``: () → the stored fence list)."""
+
+    def __init__(self, settings, home, fence_items=lambda: [], **hooks):
+        super().__init__(settings, **hooks)
+        self.home = tuple(home)
+        self.task = None                     # a LineTask (Hold at a place) or an OrbitTask
+        self.speeds = Speeds()
+        self.fence = GeofenceWatch(fence_items, self.home)
+
+    def mode_name(self) -> str:
+        return "POSCTL.ORBIT" if self.mode == ORBIT else super().mode_name()
+
+    def set_mode(self, main: int, sub: int = 0) -> None:
+        if (main, sub) != self.mode:
+            self.task = None
+        super().set_mode(main, sub)
+
+    def takeoff(self, alt_amsl_m: float) -> int:
+        self.task = None
+        return super().takeoff(alt_amsl_m)
+
+    def hold(self) -> None:
+        """AUTO.LOITER where the vehicle is, whatever it flew before."""
+        self.set_mode(*LOITER)
+        self.task = None
+        self._hold_here()
+
+    def _yaw(self) -> float:
+        return frames.quat_to_euler(self.where().q_ned_frd)[2]
+
+    def _local(self, lat: float, lon: float) -> tuple[float, float]:
+        n, e, _ = frames.global_to_ned(lat, lon, self.home[2], self.home)
+        return n, e
+
+    # ------------------------------------------------------------------ DO_REPOSITION
+    def reposition(self, speed: float, flags: float, yaw: float, lat: float, lon: float, alt: float) -> int:
+        if not _fin(flags) or int(flags) & CHANGE_MODE == 0 or int(flags) & ~CHANGE_MODE:
+            return M.MAV_RESULT_UNSUPPORTED
+        self.set_mode(*LOITER)
+        if not self.armed:                   # navigator takes the place only when armed
+            return M.MAV_RESULT_ACCEPTED
+        target = self._reposition_target(yaw, lat, lon, alt)
+        why = breach(self.fence.areas(), self.fence.limits, target) if self.fence.action else None
+        if why is not None:
+            self.text(M.MAV_SEVERITY_CRITICAL, "Reposition is outside geofence")
+            return M.MAV_RESULT_ACCEPTED
+        s = self.where()
+        heading = yaw if _fin(yaw) else self._yaw()
+        speeds = self.speeds if not (_fin(speed) and speed > 0) else \
+            Speeds(speed, self.speeds.acc_hor_mps2, self.speeds.z_up_mps, self.speeds.z_dn_mps)
+        self.task = LineTask(s.p_ned_m, target, self.now(), heading, speeds)
+        self.hold_sp, self.hold_yaw = target, heading
+        return M.MAV_RESULT_ACCEPTED
+
+    def _reposition_target(self, yaw: float, lat: float, lon: float, alt: float):
+        s = self.where()
+        p, v = s.p_ned_m, s.v_ned_mps
+        down = self.home[2] - alt if _fin(alt) else p[2]
+        if _fin(lat, lon):
+            return (*self._local(lat, lon), down)
+        if _fin(alt) or _fin(yaw):           # the place of the current setpoint
+            n, e = (self.task.target[:2] if isinstance(self.task, LineTask) else self.hold_sp[:2])
+            return (n, e, down)
+        a = self.speeds.acc_hor_mps2         # all NaN: the braking point
+        return (p[0] + v[0] * abs(v[0]) / (2 * a), p[1] + v[1] * abs(v[1]) / (2 * a), p[2])
+
+    # ------------------------------------------------------------------ DO_ORBIT
+    def orbit(self, radius: float, velocity: float, yaw_behaviour: float, lat: float, lon: float,
+              alt: float) -> int:
+        if not self.armed:
+            self.text(M.MAV_SEVERITY_CRITICAL, "Orbit denied: disarmed")
+            return M.MAV_RESULT_TEMPORARILY_REJECTED
+        prev = self.task if isinstance(self.task, OrbitTask) else None
+        s = self.where()
+        r = abs(radius) if _fin(radius) else (prev.r if prev else 1.0)
+        cw = radius > 0 if _fin(radius) else (prev.v > 0 if prev else True)
+        v = abs(velocity) if _fin(velocity) else (abs(prev.v) if prev else 1.0)
+        keep = prev.yaw_behaviour if prev else FRONT_TO_CENTER
+        yb = int(yaw_behaviour + 0.5) if _fin(yaw_behaviour) else keep
+        yb = keep if yb == UNCHANGED else yb
+        if not 0 <= yb <= UNCHANGED:
+            raise InvalidCommand(f"DO_ORBIT param3 {yaw_behaviour} is no ORBIT_YAW_BEHAVIOUR")
+        center = self._local(lat, lon) if _fin(lat, lon) else (prev.center if prev else s.p_ned_m[:2])
+        down = self.home[2] - alt if _fin(alt) else (prev.down if prev else s.p_ned_m[2])
+        task = OrbitTask(center, down, r, v if cw else -v, yb, s.p_ned_m, self._yaw(), self.now(), self.speeds)
+        self.set_mode(*ORBIT)
+        self.task = task
+        return M.MAV_RESULT_ACCEPTED
+
+    # ------------------------------------------------------------------ the geofence
+    def arm(self, value: float, force_magic: float, landed: bool) -> int:
+        if value == 1.0 and not self.armed and self.fence.action >= 2:
+            why = breach(self.fence.areas(), self.fence.limits, self.where().p_ned_m)
+            if why is not None:
+                self.text(M.MAV_SEVERITY_CRITICAL, "Arming denied: vehicle outside geofence")
+                return M.MAV_RESULT_DENIED
+        return super().arm(value, force_magic, landed)
+
+    def update(self, landed: bool) -> None:
+        super().update(landed)
+        if self.armed and not landed:
+            why = self.fence.check(self.now(), self.where().p_ned_m)
+            if why is not None:
+                self.fence_breached(why)
+
+    def fence_breached(self, why: str) -> None:
+        action = self.fence.action
+        self.text(M.MAV_SEVERITY_CRITICAL, f"Geofence breached: {why}")
+        if action == 2:
+            self.hold()
+        elif action == 3:
+            self.hold()
+            self.rtl()
+        elif action == 5:
+            self.set_mode(*LAND)
+
+
+class Px4OnboardLoops(OnboardLoops):
+    """PX4's loops, with the commander's task (Hold at a place, Orbit) flown in its modes."""
+
+    def own_mode_setpoint(self, s):
+        c = self.commander
+        task = getattr(c, "task", None)
+        if isinstance(task, OrbitTask) and c.mode == ORBIT:
+            return task.setpoint(s.p_ned_m, frames.quat_to_euler(s.q_ned_frd)[2], c.now())
+        if isinstance(task, LineTask) and c.mode == LOITER:
+            return task.at(c.now())
+        return super().own_mode_setpoint(s)
+
+
+def command_handlers(commander: Px4Commander, msg, home_alt_m: float) -> dict:
+    """The PX4 commands of this module: MAV_CMD → handler(params) → MAV_RESULT."""
+    return {
+        M.MAV_CMD_DO_REPOSITION: lambda p: commander.reposition(p[0], p[1], p[3], *place_of(msg, p, home_alt_m)),
+        M.MAV_CMD_DO_ORBIT: lambda p: commander.orbit(p[0], p[1], p[2], *place_of(msg, p, home_alt_m)),
+    }
+
+
+def orbit_status_encode(mav, t_us: int, commander):
+    """ORBIT_EXECUTION_STATUS while an orbit is flown (None otherwise: PX4 sends it only then)."""
+    task = getattr(commander, "task", None)
+    if not isinstance(task, OrbitTask) or commander.mode != ORBIT:
+        return None
+    r, lat, lon, alt = task.status(commander.home)
+    return mav.orbit_execution_status_encode(t_us, r, M.MAV_FRAME_GLOBAL, lat, lon, alt)
+
+
+def _gf_action(commander: Px4Commander):
+    def set_(value: float) -> None:
+        if int(value) == 4:
+            raise ParamError("GF_ACTION = 4 (terminate: the vehicle falls) is not taken here")
+        commander.fence.action = int(value)
+    return (lambda: commander.fence.action), set_
+
+
+def _fence_limit(commander: Px4Commander, field: str):
+    return (lambda: getattr(commander.fence.limits, field),
+            lambda v: setattr(commander.fence, "limits", replace(commander.fence.limits, **{field: v})))
+
+
+def _cruise(commander: Px4Commander):
+    return (lambda: commander.speeds.xy_cruise_mps,
+            lambda v: setattr(commander, "speeds", replace(commander.speeds, xy_cruise_mps=v)))
+
+
+def command_params(commander: Px4Commander) -> list[ParamDef]:
+    """GF_ACTION, GF_MAX_HOR_DIST, GF_MAX_VER_DIST (geofence_params.yaml) and MPC_XY_CRUISE
+    (3–20 m/s, default 5: the speed of a reposition and of an orbit's approach)."""
+    return [ParamDef("GF_ACTION", INT32, 0, 5, *_gf_action(commander)),
+            ParamDef("GF_MAX_HOR_DIST", REAL32, 0.0, 10000.0, *_fence_limit(commander, "max_hor_m")),
+            ParamDef("GF_MAX_VER_DIST", REAL32, 0.0, 10000.0, *_fence_limit(commander, "max_ver_m")),
+            ParamDef("MPC_XY_CRUISE", REAL32, 3.0, 20.0, *_cruise(commander))]
