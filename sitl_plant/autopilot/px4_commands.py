@@ -20,7 +20,8 @@ Read in PX4-Autopilot (the v1.14/v1.15 line's stored copies):
   invalid field (DENIED, counted). COMMAND_LONG: param5/6 degrees, param7 AMSL.
 - the geofence (``geofence``): checked every 200 ms while armed and in the air, in every mode
   (OFFBOARD too, as PX4's failsafe does); a new breach says "Geofence breached: <why>" and does
-  GF_ACTION: 1 says only that, 2 holds where the breach was found (AUTO.LOITER), 3 returns
+  GF_ACTION: 1 says only that, 2 holds (AUTO.LOITER) at the braking point from where the breach
+  was found (PX4's Loiter on a multicopter, ``preproject_stop_point``), 3 returns
   (AUTO.RTL), 5 lands (AUTO.LAND); arming is denied outside the fence (GF_ACTION ≥ 2), as
   PX4's geofence arming check.
 """
@@ -38,7 +39,7 @@ from sitl_plant.autopilot.geofence import GeofenceWatch, breach
 from sitl_plant.autopilot.onboard import OnboardLoops
 from sitl_plant.autopilot.orbit import FRONT_TO_CENTER, UNCHANGED, OrbitTask
 from sitl_plant.autopilot.params import INT32, REAL32, ParamDef, ParamError
-from sitl_plant.autopilot.px4_goto import LineTask, Speeds
+from sitl_plant.autopilot.px4_goto import BrakeTask, LineTask, Speeds
 
 M = mavlink
 SUB_POSCTL_ORBIT = 1                    # PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT
@@ -95,10 +96,12 @@ class Px4Commander(Commander):
         return super().takeoff(alt_amsl_m)
 
     def hold(self) -> None:
-        """AUTO.LOITER where the vehicle is, whatever it flew before."""
+        """AUTO.LOITER at the braking point, whatever the vehicle flew before (PX4's Loiter on a
+        multicopter: ``preproject_stop_point``)."""
         self.set_mode(*LOITER)
-        self.task = None
-        self._hold_here()
+        s = self.where()
+        self.task = BrakeTask(s.p_ned_m, s.v_ned_mps, self.now(), self._yaw(), self.speeds.acc_hor_mps2)
+        self.hold_sp, self.hold_yaw = self.task.target, self.task.yaw
 
     def _yaw(self) -> float:
         return frames.quat_to_euler(self.where().q_ned_frd)[2]
@@ -114,6 +117,9 @@ class Px4Commander(Commander):
         self.set_mode(*LOITER)
         if not self.armed:                   # navigator takes the place only when armed
             return M.MAV_RESULT_ACCEPTED
+        if not (_fin(lat, lon) or _fin(alt) or _fin(yaw)):     # all NaN: pause, stop where it can
+            self.hold()
+            return M.MAV_RESULT_ACCEPTED
         target = self._reposition_target(yaw, lat, lon, alt)
         why = breach(self.fence.areas(), self.fence.limits, target) if self.fence.action else None
         if why is not None:
@@ -128,16 +134,12 @@ class Px4Commander(Commander):
         return M.MAV_RESULT_ACCEPTED
 
     def _reposition_target(self, yaw: float, lat: float, lon: float, alt: float):
-        s = self.where()
-        p, v = s.p_ned_m, s.v_ned_mps
+        p = self.where().p_ned_m
         down = self.home[2] - alt if _fin(alt) else p[2]
         if _fin(lat, lon):
             return (*self._local(lat, lon), down)
-        if _fin(alt) or _fin(yaw):           # the place of the current setpoint
-            n, e = (self.task.target[:2] if isinstance(self.task, LineTask) else self.hold_sp[:2])
-            return (n, e, down)
-        a = self.speeds.acc_hor_mps2         # all NaN: the braking point
-        return (p[0] + v[0] * abs(v[0]) / (2 * a), p[1] + v[1] * abs(v[1]) / (2 * a), p[2])
+        n, e = self.task.target[:2] if isinstance(self.task, (LineTask, BrakeTask)) else self.hold_sp[:2]
+        return (n, e, down)                  # the place of the current setpoint
 
     # ------------------------------------------------------------------ DO_ORBIT
     def orbit(self, radius: float, velocity: float, yaw_behaviour: float, lat: float, lon: float,
@@ -198,7 +200,7 @@ class Px4OnboardLoops(OnboardLoops):
         task = getattr(c, "task", None)
         if isinstance(task, OrbitTask) and c.mode == ORBIT:
             return task.setpoint(s.p_ned_m, frames.quat_to_euler(s.q_ned_frd)[2], c.now())
-        if isinstance(task, LineTask) and c.mode == LOITER:
+        if isinstance(task, (LineTask, BrakeTask)) and c.mode == LOITER:
             return task.at(c.now())
         return super().own_mode_setpoint(s)
 

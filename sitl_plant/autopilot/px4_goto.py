@@ -84,3 +84,32 @@ class LineTask:
         p = self.target if s >= self.length else tuple(a + s * c for a, c in zip(self.start, u))
         return FlatReference(p, tuple(ds * c for c in u), tuple(dds * c for c in u), yaw_rad=self.yaw,
                              yaw_rate_radps=math.nan)
+
+
+class BrakeTask:
+    """A stop from the velocity the vehicle has, at MPC_ACC_HOR, to the braking point PX4's
+    ``preproject_stop_point`` computes (p + v|v|/(2a), horizontally; the altitude held): what
+    Hold flies when a pause or a geofence breach finds the vehicle moving."""
+
+    def __init__(self, p_ned, v_ned, t0_s: float, yaw_rad: float, acc_hor_mps2: float = ACC_HOR_MPS2):
+        self.start, self.t0, self.yaw, self.a = tuple(p_ned), t0_s, yaw_rad, acc_hor_mps2
+        speed = math.hypot(v_ned[0], v_ned[1])
+        self.speed = speed
+        self.unit = (v_ned[0] / speed, v_ned[1] / speed) if speed > 0 else (0.0, 0.0)
+        self.duration_s = speed / self.a
+        d = speed * speed / (2 * self.a)
+        self.target = (self.start[0] + d * self.unit[0], self.start[1] + d * self.unit[1], self.start[2])
+
+    def done(self, t_s: float) -> bool:
+        return t_s - self.t0 >= self.duration_s
+
+    def at(self, t_s: float) -> FlatReference:
+        t = min(max(t_s - self.t0, 0.0), self.duration_s)
+        if t >= self.duration_s:
+            return FlatReference(self.target, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw_rad=self.yaw,
+                                 yaw_rate_radps=math.nan)
+        s, ds = self.speed * t - 0.5 * self.a * t * t, self.speed - self.a * t
+        u = self.unit
+        p = (self.start[0] + s * u[0], self.start[1] + s * u[1], self.start[2])
+        return FlatReference(p, (ds * u[0], ds * u[1], 0.0), (-self.a * u[0], -self.a * u[1], 0.0),
+                             yaw_rad=self.yaw, yaw_rate_radps=math.nan)
