@@ -9,6 +9,7 @@ import time
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.geofence import GeofenceAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import StatusTextType, TelemetryAsync
@@ -44,7 +45,8 @@ class Client:
             self.system = await wait(self.mavsdk.first_autopilot(timeout_s=STEP), STEP + 1)
             assert self.system is not None, "MAVSDK found no autopilot"
             for name, cls in (("param", ParamAsync), ("telemetry", TelemetryAsync),
-                              ("action", ActionAsync), ("offboard", OffboardAsync)):
+                              ("action", ActionAsync), ("offboard", OffboardAsync),
+                              ("geofence", GeofenceAsync)):
                 setattr(self, name, cls(self.system))
                 self.plugins.append(getattr(self, name))
             self.texts = []                  # every STATUSTEXT of the session, as MAVSDK got it
@@ -91,10 +93,11 @@ class Client:
         return a.timestamp_us / 1e6
 
 
-def session(sitl, body, timeout: float):
+def session(sitl, body, timeout: float, expected_warnings=()):
     """Run ``body(client)`` against ``sitl`` in a fresh event loop, MAVSDK behind a Tap (which
     records its commands and the SITL's ACKs); afterwards MAVSDK's threads are gone and its port
-    is free again (nothing of it outlives the test)."""
+    is free again (nothing of it outlives the test). A STATUSTEXT of severity WARNING or worse
+    fails it, unless its text is one of ``expected_warnings`` (what the test provokes)."""
     threads0 = native_threads()
     tap = Tap(sitl)
 
@@ -102,7 +105,7 @@ def session(sitl, body, timeout: float):
         async with Client(tap.client_port) as client:
             result = await body(client)
             await asyncio.sleep(0.1)                 # the last STATUSTEXTs and ACKs
-            warnings = [t for t in client.texts if t[0] >= StatusTextType.WARNING]
+            warnings = [t for t in client.texts if t[0] >= StatusTextType.WARNING and t[1] not in expected_warnings]
             assert warnings == [], warnings          # nothing MAVSDK did drew a warning
             result["texts"] = [t[1] for t in client.texts]
             return result

@@ -24,14 +24,14 @@ HOME = (47.397742, 8.545594, 488.0)          # PX4 SITL's default home, the SITL
 def sitl_param_table(vehicle):
     """The SITL's parameter table, built here from sitl_plant.autopilot.params (not read over the wire)."""
     from flight_common.px4_loops import Px4Gains
-    from sitl_plant.autopilot.commander import Commander, CommanderSettings
-    from sitl_plant.autopilot.onboard import OnboardLoops
-    from sitl_plant.autopilot.params import Params
+    from sitl_plant.autopilot.commander import CommanderSettings
+    from sitl_plant.autopilot.px4 import Px4Personality
     from sitl_plant.physics.plant import Plant
 
     plant = Plant(vehicle)
-    commander = Commander(CommanderSettings(), now=lambda: plant.t, where=plant.true_state)
-    return Params.px4(commander, OnboardLoops(plant, Px4Gains(), commander), 1)
+    px4 = Px4Personality()
+    commander = px4.commander(CommanderSettings(), dict(now=lambda: plant.t, where=plant.true_state))
+    return px4.params(commander, px4.onboard(plant, Px4Gains(), commander), 1)
 
 
 @pytest.mark.slow
@@ -39,9 +39,10 @@ def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
     table = sitl_param_table(vehicle)
     want_int = {d.name for d in table.defs if d.ptype == INT32}
     want_float = {d.name for d in table.defs if d.ptype == REAL32}
-    # 5 INT32 (MAV_SYS_ID, MAV_TYPE, SYS_AUTOSTART, COM_OBL_RC_ACT, MPC_ACC_DECOUPLE), 41 REAL32
-    # (33 before the MPC_* of PX4's position control and COM_OBL_RC_ACT came)
-    assert len(want_int) == 5 and len(want_float) == 41 and len(table) == 46
+    # 6 INT32 (MAV_SYS_ID, MAV_TYPE, SYS_AUTOSTART, COM_OBL_RC_ACT, MPC_ACC_DECOUPLE, GF_ACTION),
+    # 44 REAL32 (33 before the MPC_* of PX4's position control and COM_OBL_RC_ACT came; 41
+    # before GF_MAX_HOR_DIST, GF_MAX_VER_DIST and MPC_XY_CRUISE)
+    assert len(want_int) == 6 and len(want_float) == 44 and len(table) == 50
 
     async def body(c):
         t0 = time.monotonic()
@@ -78,6 +79,7 @@ def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
     assert got["int"]["MAV_SYS_ID"] == got["sys_id"] == 1
     assert got["int"]["MAV_TYPE"] == 2                                  # MAV_TYPE_QUADROTOR
     assert got["int"]["COM_OBL_RC_ACT"] == 0 and got["int"]["MPC_ACC_DECOUPLE"] == 1   # PX4 v1.15's
+    assert got["int"]["GF_ACTION"] == 2 and got["float"]["MPC_XY_CRUISE"] == 5.0      # … and these
     assert got["float"]["MPC_XY_VEL_MAX"] == pytest.approx(12.0)
     assert got["float"]["MC_ROLLRATE_P"] == pytest.approx(0.15, abs=1e-6)
     assert got["rollrate_p"] == pytest.approx(0.15, abs=1e-6)

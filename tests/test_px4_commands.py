@@ -26,7 +26,7 @@ def px4():
 
 
 def command_int(srv, link, cmd, p1, p2, p3, p4, lat, lon, alt, frame=M.MAV_FRAME_GLOBAL_INT):
-    """A COMMAND_INT as MAVSDK sends goto_location / do_orbit: x, y in 1e7 degrees."""
+    """The ACK's result of a COMMAND_INT (PX4 reads no frame: z is AMSL whatever it says)."""
     x = 2**31 - 1 if math.isnan(lat) else round(lat * 1e7)
     y = 2**31 - 1 if math.isnan(lon) else round(lon * 1e7)
     n = len(link.sent)
@@ -109,8 +109,8 @@ def test_goto_refusals_as_px4s_commander_gives_them(px4):
     assert command_int(srv, link, M.MAV_CMD_DO_REPOSITION, -1.0, 1.0, 0.0, NAN, lat, lon, alt) == ACCEPTED
     assert srv.commander.task is None and srv.commander.mode_name() == "AUTO.LOITER"
     before = srv.count.invalid_field
-    assert command_int(srv, link, M.MAV_CMD_DO_REPOSITION, -1.0, 1.0, 0.0, NAN, lat, lon, 5.0,
-                       frame=M.MAV_FRAME_LOCAL_NED) == M.MAV_RESULT_DENIED
+    assert command_int(srv, link, M.MAV_CMD_DO_REPOSITION, -1.0, 1.0, 0.0, NAN, 0x7ff80000 * 1e-7,
+                       0x7ff80000 * 1e-7, alt) == M.MAV_RESULT_DENIED          # a NaN sent as an int
     assert command(srv, link, M.MAV_CMD_DO_REPOSITION, -1.0, 1.0, 0.0, NAN, 123.0, 8.5, 500.0) == M.MAV_RESULT_DENIED
     assert srv.count.invalid_field == before + 2
     assert command_int(srv, link, M.MAV_CMD_DO_ORBIT, 5.0, 2.0, 0.0, NAN, lat, lon, alt) \
@@ -127,7 +127,9 @@ def test_orbit_parameters_are_cut_as_px4s_sanitize_params_cuts_them():
 
 def _orbit_flight(srv, link, radius, velocity, center):
     lat, lon, alt = frames.ned_to_global((*center, -8.0), srv.opt.home)
-    assert command_int(srv, link, M.MAV_CMD_DO_ORBIT, radius, velocity, 0.0, NAN, lat, lon, alt) == ACCEPTED
+    # the frame MAVSDK's do_orbit sends with an AMSL altitude: flown at that AMSL altitude, as PX4
+    assert command_int(srv, link, M.MAV_CMD_DO_ORBIT, radius, velocity, 0.0, NAN, lat, lon, alt,
+                       frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT) == ACCEPTED
     assert srv.commander.mode_name() == "POSCTL.ORBIT"
     fly(srv, link, None, 8.0)                                # the approach, then settle
     assert srv.commander.task.approach is None

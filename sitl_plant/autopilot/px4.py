@@ -84,7 +84,7 @@ class Px4Personality(Personality):
         return Params(Params.px4(commander, onboard, system_id).defs + command_params(commander))
 
     def command_handlers(self, server, msg) -> dict:
-        return command_handlers(server.commander, msg, self.home[2])
+        return command_handlers(server.commander, msg)
 
     def encoders(self, telemetry) -> dict:
         return {_ORBIT: lambda mav: orbit_status_encode(mav, telemetry._t_us(), telemetry.commander)}

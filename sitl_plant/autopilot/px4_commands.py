@@ -15,9 +15,12 @@ Read in PX4-Autopilot (the v1.14/v1.15 line's stored copies):
   braking point (``preproject_stop_point``: p + v|v|/(2·MPC_ACC_HOR)); param1 > 0 the ground
   speed, else MPC_XY_CRUISE. A target outside the geofence (GF_ACTION not 0) is not taken,
   "Reposition is outside geofence", as v1.15's navigator says.
-- COMMAND_INT: x, y in 1e7 degrees (INT32_MAX both: not given, NaN), z in the frame's altitude:
-  MAV_FRAME_GLOBAL(_INT) AMSL, GLOBAL_RELATIVE_ALT(_INT) above home; another frame is an
-  invalid field (DENIED, counted). COMMAND_LONG: param5/6 degrees, param7 AMSL.
+- COMMAND_INT as src/modules/mavlink/mavlink_receiver.cpp ``handle_message_command_int`` takes
+  it: x, y in 1e7 degrees (INT32_MAX both: not given, NaN; 0x7ff80000 both, a NaN sent as an
+  int: DENIED, counted here as an invalid field), z as param7, the frame not read: the
+  altitude is AMSL whatever the frame says (MAVSDK's do_orbit sends an AMSL altitude in
+  MAV_FRAME_GLOBAL_RELATIVE_ALT, and PX4 flies it at that AMSL altitude). COMMAND_LONG:
+  param5/6 degrees, param7 AMSL.
 - the geofence (``geofence``): checked every 200 ms while armed and in the air, in every mode
   (OFFBOARD too, as PX4's failsafe does); a new breach says "Geofence breached: <why>" and does
   GF_ACTION: 1 says only that, 2 holds (AUTO.LOITER) at the braking point from where the breach
@@ -46,25 +49,24 @@ SUB_POSCTL_ORBIT = 1                    # PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT
 ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT)
 CHANGE_MODE = M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 INT32_MAX = 2**31 - 1
+NAN_AS_INT = 0x7ff80000             # a float NaN's bits sent in x and y
 NAN = math.nan
-GLOBAL_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
-GLOBAL_RELATIVE = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 
 def _fin(*v) -> bool:
     return all(math.isfinite(x) for x in v)
 
 
-def place_of(msg, p, home_alt_m: float) -> tuple[float, float, float]:
+def place_of(msg, p) -> tuple[float, float, float]:
     """(lat, lon [deg], altitude AMSL [m]) of a COMMAND_INT / COMMAND_LONG, NaN where not given."""
     if msg.get_type() != "COMMAND_INT":
         lat, lon, alt = p[4], p[5], p[6]
     else:
-        if msg.frame not in GLOBAL_AMSL + GLOBAL_RELATIVE:
-            raise InvalidCommand(f"command {msg.command}: frame {msg.frame} is not a global frame")
+        if msg.x == NAN_AS_INT and msg.y == NAN_AS_INT:
+            raise InvalidCommand(f"command {msg.command}: x/y invalid (a NaN sent as an int)")
         given = not (msg.x == INT32_MAX and msg.y == INT32_MAX)
         lat, lon = (msg.x * 1e-7, msg.y * 1e-7) if given else (NAN, NAN)
-        alt = msg.z + home_alt_m if msg.frame in GLOBAL_RELATIVE else msg.z
+        alt = msg.z
     if _fin(lat, lon) and not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
         raise InvalidCommand(f"command {msg.command}: lat {lat}, lon {lon} is not on the earth")
     if math.isinf(alt) or (_fin(alt) and abs(alt) > 1e5):
@@ -205,11 +207,11 @@ class Px4OnboardLoops(OnboardLoops):
         return super().own_mode_setpoint(s)
 
 
-def command_handlers(commander: Px4Commander, msg, home_alt_m: float) -> dict:
+def command_handlers(commander: Px4Commander, msg) -> dict:
     """The PX4 commands of this module: MAV_CMD → handler(params) → MAV_RESULT."""
     return {
-        M.MAV_CMD_DO_REPOSITION: lambda p: commander.reposition(p[0], p[1], p[3], *place_of(msg, p, home_alt_m)),
-        M.MAV_CMD_DO_ORBIT: lambda p: commander.orbit(p[0], p[1], p[2], *place_of(msg, p, home_alt_m)),
+        M.MAV_CMD_DO_REPOSITION: lambda p: commander.reposition(p[0], p[1], p[3], *place_of(msg, p)),
+        M.MAV_CMD_DO_ORBIT: lambda p: commander.orbit(p[0], p[1], p[2], *place_of(msg, p)),
     }
 
 
