@@ -12,8 +12,10 @@ native ``mavsdk`` 4.x the tests use refuses those imports, so run them with a Py
 then ``--python /tmp/mavsdk3/bin/python``).
 
 An example that never ends by itself (goto.py loops "Staying connected" for ever) is stopped
-with SIGINT at ``--timeout`` and reported as ``timeout``; the SITL's stats (mode, armed,
-counters) are printed beside it, so what it did can still be judged.
+with SIGINT at ``--timeout`` and reported as ``timeout`` (the traceback of that SIGINT is not
+counted as a failure); what the vehicle did is printed beside each: the SITL's stats (mode,
+armed, rejected messages) and, read off its ground-station link, where it ended (NED about
+home), ORBIT_EXECUTION_STATUS messages seen and the STATUSTEXTs of severity WARNING or worse.
 """
 from __future__ import annotations
 
@@ -24,10 +26,14 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from mavlink_bridge.link import mavutil  # noqa: E402  (MAVLink 2 is chosen there)
 
 EXAMPLES = ["takeoff_and_land", "telemetry_takeoff_and_land", "firmware_version", "all_params",
             "offboard_attitude", "offboard_position_ned", "offboard_velocity_ned", "offboard_velocity_body",
@@ -36,10 +42,41 @@ EXAMPLES = ["takeoff_and_land", "telemetry_takeoff_and_land", "firmware_version"
 FAILURE = re.compile(r"Traceback|Error|error:|failed|FAILED|denied|DENIED|Exception|rejected", re.I)
 
 
-def start_sitl(tmp: Path, name: str):
+class GroundWatch(threading.Thread):
+    """The SITL's ground-station link, read: the last LOCAL_POSITION_NED, ORBIT_EXECUTION_STATUS
+    count, STATUSTEXTs of severity WARNING or worse."""
+
+    def __init__(self):
+        super().__init__(daemon=True)
+        self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=245)
+        self.port = self.conn.port.getsockname()[1]
+        self.ned, self.orbit_msgs, self.warnings, self.stopping = None, 0, [], False
+        self.start()
+
+    def run(self):
+        while not self.stopping:
+            m = self.conn.recv_match(blocking=True, timeout=0.2)
+            if m is None:
+                continue
+            kind = m.get_type()
+            if kind == "LOCAL_POSITION_NED":
+                self.ned = (round(m.x, 2), round(m.y, 2), round(m.z, 2))
+            elif kind == "ORBIT_EXECUTION_STATUS":
+                self.orbit_msgs += 1
+            elif kind == "STATUSTEXT" and m.severity <= mavutil.mavlink.MAV_SEVERITY_WARNING:
+                self.warnings.append(m.text)
+
+    def close(self):
+        self.stopping = True
+        self.join(timeout=2.0)
+        self.conn.close()
+
+
+def start_sitl(tmp: Path, name: str, gcs_port: int):
     stats = tmp / f"{name}_sitl.json"
     log = open(tmp / f"{name}_sitl.log", "w")
-    cmd = [sys.executable, "-m", "gvac", "sitl", "--realtime", "--no-realtime-priority", "--stats-out", str(stats)]
+    cmd = [sys.executable, "-m", "gvac", "sitl", "--realtime", "--no-realtime-priority", "--stats-out", str(stats),
+           "--gcs", f"127.0.0.1:{gcs_port}"]
     return subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT), stats, log
 
 
@@ -56,7 +93,8 @@ def stop(proc, timeout: float = 10.0) -> int:
 
 def run_one(py: str, path: Path, timeout_s: float, tmp: Path) -> dict:
     """One example against a SITL of its own: exit status, output's failure lines, SITL stats."""
-    sitl, stats_path, log = start_sitl(tmp, path.stem)
+    ground = GroundWatch()
+    sitl, stats_path, log = start_sitl(tmp, path.stem, ground.port)
     time.sleep(2.0)                       # the SITL binds and says hello first
     t0 = time.monotonic()
     ex = subprocess.Popen([py, str(path)], cwd=path.parent, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -68,13 +106,17 @@ def run_one(py: str, path: Path, timeout_s: float, tmp: Path) -> dict:
         stop(ex)
         out, _ = ex.communicate()
         status = "timeout"
+        if out.rstrip().endswith("KeyboardInterrupt"):       # our SIGINT's traceback: not its failure
+            out = out[:out.find("Traceback (most recent call last):")]
     wall = time.monotonic() - t0
     stop(sitl)
     log.close()
+    ground.close()
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
     fails = [ln for ln in out.splitlines() if FAILURE.search(ln) and "FutureWarning" not in ln]
     return {"example": path.stem, "status": status, "wall_s": round(wall, 1), "failures": fails[:8],
             "sitl": {k: stats.get(k) for k in ("sim_time_s", "armed", "flight_mode", "rejected")},
+            "end_ned": ground.ned, "orbit_status_msgs": ground.orbit_msgs, "warnings": ground.warnings[:6],
             "tail": out.splitlines()[-6:]}
 
 
@@ -97,10 +139,10 @@ def main(argv=None) -> int:
             row = run_one(a.python, path, a.timeout, Path(td))
             rows.append(row)
             print(json.dumps(row), flush=True)
-    print(f"\n{'example':32s} {'status':>8s} {'wall s':>7s}  failures")
+    print(f"\n{'example':32s} {'status':>8s} {'wall s':>7s}  {'ends in':12s} {'at (NED m)':24s} failures")
     for r in rows:
-        print(f"{r['example']:32s} {str(r['status']):>8s} {r['wall_s']:7.1f}  {len(r['failures'])}"
-              f"  {r['failures'][0][:80] if r['failures'] else ''}")
+        print(f"{r['example']:32s} {str(r['status']):>8s} {r['wall_s']:7.1f}  {str(r['sitl']['flight_mode']):12s} "
+              f"{str(r['end_ned']):24s} {len(r['failures'])}  {r['failures'][0][:70] if r['failures'] else ''}")
     clean = sum(1 for r in rows if r["status"] == 0 and not r["failures"])
     print(f"{clean} of {len(rows)} exit 0 with no failure in their output")
     if a.json:
