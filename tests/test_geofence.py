@@ -13,6 +13,7 @@ from tests.test_px4_offboard import CLIENT, POS_YAW, VEL_YAW, M, command, fly, l
 
 HOME = (47.397742, 8.545594, 488.0)
 SQUARE = ((-20.0, -20.0), (20.0, -20.0), (20.0, 20.0), (-20.0, 20.0))
+SMALL = ((-4.0, -4.0), (4.0, -4.0), (4.0, 4.0), (-4.0, 4.0))
 INC, EXC = M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
 CIRCLE_INC, CIRCLE_EXC = M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 
@@ -79,11 +80,12 @@ def fenced():
     srv.close()
 
 
-def fly_north_until_breach(srv, link, speed=3.0):
-    """OFFBOARD at ``speed`` north from the centre; back: where the breach was met."""
+def fly_north_until_breach(srv, link, speed=3.0, climb_s=5.0):
+    """OFFBOARD at ``speed`` north from the centre after ``climb_s`` towards 5 m up; back: where
+    the breach was met."""
     hover = local(M.MAV_FRAME_LOCAL_NED, POS_YAW, p=(0.0, 0.0, -5.0))
     take_off_in_offboard(srv, link, hover)
-    fly(srv, link, hover, 5.0)
+    fly(srv, link, hover, climb_s)
     go = local(M.MAV_FRAME_LOCAL_NED, VEL_YAW, v=(speed, 0.0, 0.0), yaw=0.0)
     while srv.commander.fence.breached is None and srv.t < 30.0:
         fly(srv, link, go, 0.01, every=1)
@@ -112,23 +114,30 @@ def test_a_breach_in_offboard_brakes_and_holds_within_a_braking_distance_of_the_
     assert c.fence.breaches == 1 and c.mode_name() == "AUTO.LOITER"      # one breach, one action
 
 
-def test_gf_action_1_only_warns_5_lands_and_4_is_refused(fenced):
-    srv, link = fenced
-    set_int(srv, link, b"GF_ACTION", 4)                   # terminate: refused, named, unchanged
+def small_fence(link, action: int):
+    """A SITL with a ±4 m square and GF_ACTION ``action``, set over the parameter protocol."""
+    srv = server("px4")
+    srv.said = []
+    srv.say = srv.said.append
+    upload_fence(srv, link, polygon(INC, SMALL))
+    set_int(srv, link, b"GF_ACTION", action)
+    return srv
+
+
+def test_gf_action_1_only_warns_3_returns_5_lands_and_4_is_refused():
+    link = FakeLink()
+    srv = small_fence(link, 4)                            # terminate: refused, named, the default kept
     assert srv.commander.fence.action == 2 and srv.count.invalid_field == 1
-    set_int(srv, link, b"GF_ACTION", 1)
-    fly_north_until_breach(srv, link)
-    assert srv.commander.mode_name() == "OFFBOARD" and "Geofence breached: outside the inclusion area" in texts(srv)
-    srv2 = server("px4")
-    srv2.said = []
-    srv2.say = srv2.said.append
-    upload_fence(srv2, link, polygon(INC, SQUARE))
-    set_int(srv2, link, b"GF_ACTION", 5)
-    fly_north_until_breach(srv2, link)
-    assert srv2.commander.mode_name() == "AUTO.LAND"
-    fly(srv2, link, None, 10.0)
-    assert srv2.plant.landed and not srv2.commander.armed
-    srv2.close()
+    srv.close()
+    for action, mode in ((1, "OFFBOARD"), (3, "AUTO.RTL"), (5, "AUTO.LAND")):
+        srv = small_fence(link, action)
+        assert srv.commander.fence.action == action
+        fly_north_until_breach(srv, link, climb_s=2.0)
+        assert srv.commander.mode_name() == mode and "Geofence breached: outside the inclusion area" in texts(srv)
+        if action == 5:                                   # ~4 m at MPC_LAND_SPEED 0.7 m/s, then COM_DISARM_LAND 2 s
+            fly(srv, link, None, 11.0)
+            assert srv.plant.landed and not srv.commander.armed
+        srv.close()
 
 
 def test_outside_the_fence_arming_is_denied_and_a_goto_outside_is_not_taken(fenced):
