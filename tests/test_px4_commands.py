@@ -161,3 +161,23 @@ def test_orbit_circles_at_the_radius_and_speed_clockwise_facing_the_centre(px4):
     assert srv.telemetry.messages(link.mav, M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS)[0].radius == pytest.approx(-6.0)
     command(srv, link, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4.0, 3.0)     # AUTO.LOITER
     assert srv.telemetry.messages(link.mav, M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS) == []
+
+
+def test_the_circle_setpoint_is_flowing_along_the_tangent_with_the_centripetal_acceleration():
+    from sitl_plant.autopilot.orbit import FRONT_TANGENT, HOLD_INITIAL, UNCONTROLLED, OrbitTask
+    on = (10.0, 0.0, -5.0)                                   # 10 m north of the centre, on the circle
+    task = OrbitTask((0.0, 0.0), -5.0, 10.0, 3.0, FRONT_TANGENT, on, 0.3, 0.0)
+    assert task.approach is None
+    sp = task.setpoint(on, math.pi / 2, 10.0)
+    assert sp.v_ned_mps == pytest.approx((0.0, 3.0, 0.0))    # clockwise: east at the north point
+    assert sp.a_ned_mps2 == pytest.approx((-0.9, 0.0, 0.0))  # v²/r = 0.9 m/s² towards the centre
+    assert math.isnan(sp.p_ned_m[0]) and sp.p_ned_m[2] == -5.0
+    assert sp.yaw_rad == pytest.approx(math.pi / 2) and sp.yaw_rate_radps == pytest.approx(0.3)   # v/r
+    out = task.setpoint((12.0, 0.0, -5.0), math.pi / 2, 10.1)   # 2 m outside: (r − d) pulls it in
+    assert out.v_ned_mps == pytest.approx((-2.0, 3.0, 0.0))
+    held = OrbitTask((0.0, 0.0), -5.0, 10.0, -3.0, HOLD_INITIAL, on, 0.3, 0.0).setpoint(on, 0.3, 1.0)
+    assert held.v_ned_mps == pytest.approx((0.0, -3.0, 0.0)) and held.yaw_rad == pytest.approx(0.3)
+    free = OrbitTask((0.0, 0.0), -5.0, 10.0, 3.0, UNCONTROLLED, on, 0.3, 0.0).setpoint(on, 0.3, 1.0)
+    assert math.isnan(free.yaw_rad) and math.isnan(free.yaw_rate_radps)
+    far = OrbitTask((0.0, 0.0), -5.0, 10.0, 3.0, FRONT_TANGENT, (30.0, 0.0, -5.0), 0.0, 0.0)
+    assert far.approach is not None and far.approach.target == pytest.approx((10.0, 0.0, -5.0))
