@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -80,30 +82,58 @@ def start_sitl(tmp: Path, name: str, gcs_port: int):
     return subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT), stats, log
 
 
-def stop(proc, timeout: float = 10.0) -> int:
+def stop(proc, timeout: float = 10.0, group: bool = False) -> int:
+    """SIGINT, then SIGKILL after ``timeout``; ``group``: to the process group it leads (an
+    example's mavsdk_server, which mavsdk<4 starts as its child, goes with it)."""
+    def signal_it(sig):
+        if group:
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                pass
+        elif proc.poll() is None:
+            proc.send_signal(sig)
     if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+        signal_it(signal.SIGINT)
         try:
             proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            signal_it(signal.SIGKILL)
             proc.wait()
+    if group:
+        signal_it(signal.SIGKILL)                # what outlived its leader
     return proc.returncode
+
+
+def wait_port_free(port: int = 14540, timeout_s: float = 15.0) -> None:
+    """Until UDP ``port`` can be bound (the examples listen there)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("0.0.0.0", port))
+                return
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise SystemExit(f"UDP {port} stays in use: another SITL client runs on this machine")
+        time.sleep(0.2)
 
 
 def run_one(py: str, path: Path, timeout_s: float, tmp: Path) -> dict:
     """One example against a SITL of its own: exit status, output's failure lines, SITL stats."""
+    wait_port_free()
     ground = GroundWatch()
     sitl, stats_path, log = start_sitl(tmp, path.stem, ground.port)
     time.sleep(2.0)                       # the SITL binds and says hello first
     t0 = time.monotonic()
     ex = subprocess.Popen([py, str(path)], cwd=path.parent, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          text=True)
+                          text=True, start_new_session=True)
     try:
         out, _ = ex.communicate(timeout=timeout_s)
         status = ex.returncode
+        stop(ex, group=True)
     except subprocess.TimeoutExpired:
-        stop(ex)
+        stop(ex, group=True)
         out, _ = ex.communicate()
         status = "timeout"
         if out.rstrip().endswith("KeyboardInterrupt"):       # our SIGINT's traceback: not its failure
