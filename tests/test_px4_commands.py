@@ -134,7 +134,7 @@ def _orbit_flight(srv, link, radius, velocity, center):
     fly(srv, link, None, 8.0)                                # the approach, then settle
     assert srv.commander.task.approach is None
     samples = []
-    for _ in range(40):
+    for _ in range(24):                                      # 6 s: 2 rad at 2 m/s on 6 m
         fly(srv, link, None, 0.25)
         s = srv.plant.true_state()
         dn, de = s.p_ned_m[0] - center[0], s.p_ned_m[1] - center[1]
@@ -143,6 +143,7 @@ def _orbit_flight(srv, link, radius, velocity, center):
     return samples
 
 
+@pytest.mark.slow
 def test_orbit_circles_at_the_radius_and_speed_clockwise_facing_the_centre(px4):
     srv, link = px4
     airborne(srv, link)
