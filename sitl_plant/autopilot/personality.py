@@ -78,6 +78,9 @@ class Personality(ABC):
         handler(params) → MAV_RESULT (``msg``: the COMMAND_LONG / COMMAND_INT)."""
         return {}
 
+    def missions_ready(self, missions) -> None:
+        """The mission protocol's lists exist (``missions.MissionProtocol``)."""
+
     def describe(self, links: list, options) -> str:
         """Where its links listen, for the start-up line."""
         return ""
