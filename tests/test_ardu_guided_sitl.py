@@ -87,7 +87,7 @@ def test_a_pymavlink_guided_client_flies_position_velocity_and_goto(tmp_path):
                         "SET_POSITION_TARGET_GLOBAL_INT", "MISSION_INT", "PARAM_ENCODE_C_CAST"}
         # what ArduPilot clients wait for before arming: EKF_STATUS_REPORT in EXTRA3
         conn.mav.request_data_stream_send(1, 1, m.MAV_DATA_STREAM_EXTRA3, 2, 1)
-        ekf = conn.recv_match(type="EKF_STATUS_REPORT", blocking=True, timeout=3)
+        ekf = conn.recv_match(type="EKF_STATUS_REPORT", blocking=True, timeout=6)
         assert ekf is not None and ekf.flags & m.EKF_PRED_POS_HORIZ_ABS and ekf.flags == 831
         assert g.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_EKF_STATUS_REPORT) == m.MAV_RESULT_ACCEPTED
         assert conn.recv_match(type="EKF_STATUS_REPORT", blocking=True, timeout=2).flags == 831

@@ -39,10 +39,12 @@ def test_mavsdk_reads_and_sets_the_px4_parameters(tmp_path, vehicle):
     table = sitl_param_table(vehicle)
     want_int = {d.name for d in table.defs if d.ptype == INT32}
     want_float = {d.name for d in table.defs if d.ptype == REAL32}
-    # 6 INT32 (MAV_SYS_ID, MAV_TYPE, SYS_AUTOSTART, COM_OBL_RC_ACT, MPC_ACC_DECOUPLE, GF_ACTION),
-    # 44 REAL32 (33 before the MPC_* of PX4's position control and COM_OBL_RC_ACT came; 41
-    # before GF_MAX_HOR_DIST, GF_MAX_VER_DIST and MPC_XY_CRUISE)
-    assert len(want_int) == 6 and len(want_float) == 44 and len(table) == 50
+    # 11 INT32 (MAV_SYS_ID, MAV_TYPE, SYS_AUTOSTART, COM_OBL_RC_ACT, MPC_ACC_DECOUPLE, GF_ACTION,
+    # and failure injection and detection's SYS_FAILURE_EN, CA_FAILURE_MODE, FD_FAIL_R, FD_FAIL_P,
+    # CBRK_FLIGHTTERM), 48 REAL32 (33 before the MPC_* of PX4's position control and
+    # COM_OBL_RC_ACT came; 41 before GF_MAX_HOR_DIST, GF_MAX_VER_DIST and MPC_XY_CRUISE; 44 before
+    # FD_FAIL_R_TTRI, FD_FAIL_P_TTRI, COM_SPOOLUP_TIME and COM_LKDOWN_TKO)
+    assert len(want_int) == 11 and len(want_float) == 48 and len(table) == 59
 
     async def body(c):
         t0 = time.monotonic()
