@@ -124,6 +124,8 @@ def cmd_sitl(args) -> int:
 
     from sitl_plant.autopilot.server import SitlOptions, SitlServer
 
+    from gvac.apps.fleet_args import describe_instance, sitl_with_instance
+
     import gvac.common.config as config
     from gvac.sim.flight import make_plant
 
@@ -141,6 +143,9 @@ def cmd_sitl(args) -> int:
                        lockstep_spin_s=without_spin(args.spin_ms, grant, "sitl"), autopilot=args.autopilot,
                        serial0_port=args.serial0_port, serial1_port=args.serial1_port,
                        refuse_message_interval=args.refuse_message_interval, px4_version=px4_version)
+    opts = sitl_with_instance(args, opts)
+    if args.instance is not None:
+        print(describe_instance(opts, args.instance), flush=True)
     try:
         server = SitlServer(plant, opts)
     except OSError as e:
@@ -157,6 +162,8 @@ def cmd_sitl(args) -> int:
 def cmd_offboard(args) -> int:
     if args.sysid is not None and not 1 <= args.sysid <= 255:
         raise ConfigError(f"command line: --sysid {args.sysid}: a MAVLink system id is 1–255")
+    from gvac.apps.fleet_args import offboard_instance
+    args.connect, args.sysid = offboard_instance(args)          # --instance I: its link and id
     from flight_common.realtime import release_realtime, start_realtime, without_spin
     grant = start_realtime("offboard", "--no-realtime-priority" if args.no_realtime_priority  # before any
                            else None)                                                       # thread

@@ -16,6 +16,15 @@ def version() -> str:
         return __version__
 
 
+class Unset(str):
+    """A flag's default marked as not given (``gvac.apps.fleet_args`` tells a port given with
+    --instance from the default it replaces); it equals the plain value everywhere else."""
+
+
+class UnsetInt(int):
+    """``Unset`` for an integer flag."""
+
+
 def _add_config_dir(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config-dir", default=None, metavar="DIR",
                    help=f"a folder of your own presets (DIR/vehicle, DIR/controller, DIR/scenario), "
@@ -75,7 +84,7 @@ def _add_sim_parser(sub) -> argparse.ArgumentParser:
 def _add_offboard_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("offboard", help="fly a scenario with GVAC against a MAVLink autopilot")
     _add_common(p, "hover", ": a level hover; the article's ±0.5 rad swings only with --scenario paper")
-    p.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
+    p.add_argument("--connect", default=Unset("udpin:0.0.0.0:14540"), metavar="URL",
                    help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or serial:DEV[:BAUD]")
     p.add_argument("--output", choices=("torque", "rates"), default="torque",
                    help="torque: SET_ACTUATOR_CONTROL_TARGET (the full law); rates: SET_ATTITUDE_TARGET body rates")
@@ -84,6 +93,11 @@ def _add_offboard_parser(sub) -> argparse.ArgumentParser:
                         "MAVSDK does); any other source on the link is counted and ignored, and a second "
                         "one claiming the vehicle's id before the arming is refused (exit 6)")
     p.add_argument("--signing-key", default=None, metavar="FILE")
+    p.add_argument("--instance", type=int, default=None, metavar="I",
+                   help="fly instance I of a multi-vehicle SITL: --connect where it sends (PX4: udpin 14540+I, "
+                        "14549 from I = 10; ArduPilot: tcp 5762+10·I) and --sysid I+1 (docs/fleet.md)")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
+                   help="with --instance: whose port numbering (default px4)")
     _add_realtime(p, "busy-wait this long for telemetry before sleeping (gvac fly --lockstep: 2", "")
     p.add_argument("--mission", action="store_true",
                    help="fly the vehicle's mission (downloaded, flown as a smooth path, each item reported; "
@@ -162,23 +176,26 @@ def _add_sitl_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
                    help="the personality on the wire (default px4; ardupilot: ArduCopter 4.5 over TCP "
                         "5760/5762 and UDP to --gcs, as sim_vehicle.py gives them)")
-    p.add_argument("--serial0-port", type=int, default=5760, metavar="PORT",
+    p.add_argument("--serial0-port", type=int, default=UnsetInt(5760), metavar="PORT",
                    help="ardupilot: TCP SERIAL0 (a ground station; 0: any)")
-    p.add_argument("--serial1-port", type=int, default=5762, metavar="PORT",
+    p.add_argument("--serial1-port", type=int, default=UnsetInt(5762), metavar="PORT",
                    help="ardupilot: TCP SERIAL1 (the companion computer: gvac offboard; 0: any)")
+    p.add_argument("--instance", type=int, default=None, metavar="I",
+                   help="instance I of a multi-vehicle SITL: its ports and system id I+1 as PX4's px4-rc.mavlink "
+                        "(px4 -i I) and sim_vehicle.py -I I number them, spawned 2·I m east (docs/fleet.md)")
     p.add_argument("--scenario", default="paper", help="disturbances, noise, mismatch and seed of this scenario")
     p.add_argument("--vehicle", default="default")
     p.add_argument("--physics-rate", type=float, default=None, metavar="HZ")
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true", help="advance only when the setpoint arrives")
     clock.add_argument("--realtime", action="store_false", dest="lockstep", help="physics on the wall clock (default)")
-    p.add_argument("--offboard", default="127.0.0.1:14540", metavar="HOST:PORT",
+    p.add_argument("--offboard", default=Unset("127.0.0.1:14540"), metavar="HOST:PORT",
                    help="where the offboard link sends (PX4: 14540)")
-    p.add_argument("--offboard-local-port", type=int, default=14580, metavar="PORT",
+    p.add_argument("--offboard-local-port", type=int, default=UnsetInt(14580), metavar="PORT",
                    help="the offboard link's own port (PX4: 14580; 0: any)")
-    p.add_argument("--gcs", default="127.0.0.1:14550", metavar="HOST:PORT|off",
+    p.add_argument("--gcs", default=Unset("127.0.0.1:14550"), metavar="HOST:PORT|off",
                    help="where the ground-station link sends (PX4: 14550)")
-    p.add_argument("--gcs-local-port", type=int, default=18570, metavar="PORT")
+    p.add_argument("--gcs-local-port", type=int, default=UnsetInt(18570), metavar="PORT")
     p.add_argument("--loss-timeout", type=float, default=1.0, metavar="S",
                    help="offboard loss timeout (PX4 COM_OF_LOSS_T)")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key file")
