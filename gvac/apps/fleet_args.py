@@ -51,7 +51,7 @@ def sitl_with_instance(args, options):
             "serial0_port": moved.serial0_port, "serial1_port": moved.serial1_port}
     for dest in SITL_PORT_FLAGS:
         value = getattr(args, dest)
-        if given(value) and str(value) != str(ours[dest]):
+        if given(value) and str(value) not in (str(ours[dest]), "off"):
             raise ConfigError(f"command line: {_flag(dest)} {value} contradicts --instance {args.instance} "
                               f"({options.autopilot}: {ours[dest]}); give one or the other")
     return moved

@@ -1,0 +1,228 @@
+"""Several vehicles on the wire, each on its instance's ports (issue 21, items 1–2; docs/fleet.md):
+``gvac sitl --instance I`` and ``gvac offboard --instance I`` as separate processes over real UDP.
+
+Instances 3 and 4 stand for "two instances ≤ 9", not 0 and 1: instance 0's ports are PX4's
+defaults, which a SITL or PX4 left running on a shared machine holds (seen while this was
+written: 14540, 14580 and 18570 bound by another session's process); 3 and 4 number the same way.
+"""
+import json
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from flight_common.frames import global_to_ned
+from gvac.common.metrics import read_log_csv
+from mavlink_bridge.link import receive
+from sitl_helpers import ROOT, listen, wait_msg
+
+pytestmark = pytest.mark.slow      # separate processes over loopback UDP, seconds each
+
+A, B = 3, 4                        # two instances ≤ 9: each its own offboard port 14540 + I
+SHARED = (10, 11)                  # two instances ≥ 10: both send to 14549
+SHORT = "duration_s: 4.0\nsettle_after_s: 2.0\n"     # the article's scenario, 4 s of it
+
+
+class Vehicle:
+    """``gvac sitl --instance I`` in its own process (lockstep unless told)."""
+
+    def __init__(self, tmp, instance: int, *extra: str, lockstep: bool = True, scenario=None):
+        self.instance, self.stats_path = instance, tmp / f"sitl_{instance}.json"
+        self.log_path = tmp / f"sitl_{instance}.log"
+        cmd = [sys.executable, "-m", "gvac", "sitl", "--instance", str(instance), "--no-realtime-priority",
+               "--lockstep" if lockstep else "--realtime", "--stats-out", str(self.stats_path), *extra]
+        if scenario is not None:
+            cmd += ["--scenario", str(scenario)]
+        self.log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
+
+    def stop(self) -> dict:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            self.proc.wait(timeout=10)
+        self.log.close()
+        assert self.proc.returncode == 0, self.log_path.read_text()
+        return json.loads(self.stats_path.read_text())
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self.log.close()
+
+
+def offboard(out, instance: int, scenario, *extra: str) -> subprocess.Popen:
+    """``gvac offboard --instance I`` flying ``scenario`` (output in ``out``)."""
+    return subprocess.Popen([sys.executable, "-m", "gvac", "offboard", "--instance", str(instance),
+                             "--scenario", str(scenario), "--out", str(out), "--no-realtime-priority", *extra],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def wait_line(proc, text: str) -> list[str]:
+    """The offboard process's lines up to the first that contains ``text``."""
+    seen = []
+    for line in proc.stdout:
+        seen.append(line)
+        if text in line:
+            return seen
+    raise AssertionError(f"no {text!r} in:\n{''.join(seen)}")
+
+
+def finish(proc, timeout: float = 120.0) -> str:
+    out, _ = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, out
+    return out
+
+
+def systems_heard(conn, seconds: float) -> dict[int, set]:
+    """System id → the addresses it was heard from, over ``seconds`` of wall time."""
+    heard: dict[int, set] = {}
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        for msg in receive(conn, 0.1):
+            if msg.get_type() != "BAD_DATA":
+                heard.setdefault(msg.get_srcSystem(), set()).add(msg._rx_addr)
+    return heard
+
+
+def bytewise_int(value: float) -> int:
+    """PX4's PARAM_ENCODE_BYTEWISE: an INT32 parameter's bytes in the float field."""
+    return struct.unpack("<i", struct.pack("<f", value))[0]
+
+
+def param_of(gcs, addr, system: int, name: bytes, timeout: float = 5.0):
+    """PARAM_REQUEST_READ to ``system`` sent to the vehicle at ``addr`` (as QGC sends on each
+    vehicle's link); the PARAM_VALUE that comes back, and the systems that answered."""
+    gcs.port.sendto(gcs.mav.param_request_read_encode(system, 1, name, -1).pack(gcs.mav), addr)
+    answered, got = set(), None
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and got is None:
+        m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.1)
+        if m is not None and m.param_id == name.decode():
+            answered.add(m.get_srcSystem())
+            if m.get_srcSystem() == system:
+                got = m
+    return got, answered
+
+
+def test_each_instance_on_its_own_port_and_one_ground_station_sees_them_all(tmp_path):
+    """A pymavlink client on 14540 + I hears system I + 1 only; a ground station on 14550 hears
+    both from their own ports (18570 + I), reads each one's MAV_SYS_ID by target_system, and
+    each one's HOME_POSITION is its spawn point, 2 m east per instance."""
+    clients = {i: listen(14540 + i) for i in (A, B)}
+    gcs = listen(14550)
+    vehicles = [Vehicle(tmp_path, i, lockstep=False) for i in (A, B)]
+    try:
+        for i in (A, B):
+            wait_msg(clients[i], "HEARTBEAT", timeout=30)           # started (imports take seconds)
+        heard = {i: systems_heard(clients[i], 2.0) for i in (A, B)}
+        assert heard == {A: {A + 1: {("127.0.0.1", 14580 + A)}}, B: {B + 1: {("127.0.0.1", 14580 + B)}}}, heard
+        ground = systems_heard(gcs, 1.5)
+        # another session's vehicle may send to 14550 too: ours are there, each from its own port
+        assert ground[A + 1] == {("127.0.0.1", 18570 + A)} and ground[B + 1] == {("127.0.0.1", 18570 + B)}
+        for i in (A, B):
+            got, answered = param_of(gcs, ("127.0.0.1", 18570 + i), i + 1, b"MAV_SYS_ID")
+            assert got is not None and bytewise_int(got.param_value) == i + 1 and answered == {i + 1}
+            # sent to the other vehicle's link, a request for system i + 1 is not answered there
+            other = B if i == A else A
+            got, answered = param_of(gcs, ("127.0.0.1", 18570 + other), i + 1, b"MAV_SYS_ID", timeout=1.0)
+            assert got is None and answered == set()
+        homes = {i: wait_msg(gcs, "HOME_POSITION", lambda m, s=i + 1: m.get_srcSystem() == s) for i in (A, B)}
+        north, east, _ = global_to_ned(homes[B].latitude * 1e-7, homes[B].longitude * 1e-7,
+                                       homes[B].altitude * 1e-3, (homes[A].latitude * 1e-7, homes[A].longitude * 1e-7,
+                                                                  homes[A].altitude * 1e-3))
+        # 2 m east, to the global messages' resolution (1e-7°: 1.1 cm north, 0.75 cm east here)
+        assert abs(north) <= 0.011 and abs(east - 2.0) <= 0.011, (north, east)
+        stats = [v.stop() for v in vehicles]
+    finally:
+        for v in vehicles:
+            v.kill()
+        for c in (*clients.values(), gcs):
+            c.close()
+    # the request sent to the wrong vehicle: counted there as for another target, never applied
+    assert [s["counters"]["wrong_target"] for s in stats] == [1, 1]
+
+
+def flown(out):
+    log = read_log_csv(out / "log.csv")
+    assert len(log) > 900, len(log)          # 4 s at 250 Hz
+    return log
+
+
+def max_diff(a, b) -> float:
+    assert a.shape == b.shape, (a.shape, b.shape)
+    return float(np.max(np.abs(a - b)))
+
+
+@pytest.fixture(scope="module")
+def alone(tmp_path_factory):
+    """Instance B flown alone in lockstep: the figures each twin is held to."""
+    tmp = tmp_path_factory.mktemp("alone")
+    scen = tmp / "short.yaml"
+    scen.write_text(SHORT)
+    v = Vehicle(tmp, B, "--gcs", "off", scenario=scen)
+    try:
+        finish(offboard(tmp / "o", B, scen))
+        v.stop()
+    finally:
+        v.kill()
+    return scen, flown(tmp / "o")
+
+
+def test_two_instances_at_once_fly_as_alone_and_one_killed_harms_no_other(tmp_path, alone):
+    """Instances A and B flown at once, each by its own ``gvac offboard --instance I`` in
+    lockstep; A's controller is SIGKILLed 1 s into its flight. B's flight is the one flown alone;
+    A's up to the kill is too (the same vehicle, spawned elsewhere: each flies its own local
+    frame); A's vehicle holds (PX4's offboard-loss failsafe) and B's lands and disarms."""
+    scen, ref = alone
+    vehicles = [Vehicle(tmp_path, i, "--gcs", "off", scenario=scen) for i in (A, B)]
+    try:
+        ctl = {i: offboard(tmp_path / f"o{i}", i, scen) for i in (A, B)}
+        wait_line(ctl[A], "flying the scenario")
+        time.sleep(1.0)
+        ctl[A].send_signal(signal.SIGKILL)
+        ctl[A].wait()
+        finish(ctl[B])
+        stats = {i: v.stop() for i, v in zip((A, B), vehicles)}
+    finally:
+        for p in ctl.values():
+            if p.poll() is None:
+                p.kill()
+        for v in vehicles:
+            v.kill()
+    d = max_diff(flown(tmp_path / f"o{B}"), ref)
+    print(f"instance {B} flown beside {A} (killed) against alone: max |Δ| {d:.3e}")
+    assert d <= 1e-9
+    assert stats[B]["flight_mode"] != "AUTO.LOITER" and not stats[B]["armed"] and stats[B]["rejected"] == 0
+    assert stats[A]["armed"] and stats[A]["flight_mode"] == "AUTO.LOITER" and stats[A]["failsafe"]
+
+
+def test_two_instances_sharing_14549_each_flown_by_its_own_process(tmp_path, alone):
+    """Instances 10 and 11 both send to 14549. ``gvac offboard --instance 10`` listens there and
+    hears both systems: the source lock by system id (11) is what keeps it on its own, the other
+    counted and named. A second process cannot listen on the same port (the kernel hands each
+    datagram to one socket), so ``--instance 11`` writes to its vehicle's own port (udpout
+    14591): PX4 answers the partner that writes to it (mavlink_receiver.cpp), as this SITL does.
+    Both flights are the one flown alone."""
+    scen, ref = alone
+    lo, hi = SHARED
+    vehicles = [Vehicle(tmp_path, i, "--gcs", "off", scenario=scen) for i in SHARED]
+    try:
+        first = offboard(tmp_path / f"o{lo}", lo, scen)
+        seen = wait_line(first, f"autopilot {lo + 1}/1 (PX4) on udpin:0.0.0.0:14549")
+        second = offboard(tmp_path / f"o{hi}", hi, scen, "--connect", f"udpout:127.0.0.1:{14580 + hi}")
+        outs = {lo: "".join(seen) + finish(first), hi: finish(second)}
+        stats = {i: v.stop() for i, v in zip(SHARED, vehicles)}
+    finally:
+        for v in vehicles:
+            v.kill()
+    assert f"another source on the link: system {hi + 1} at 127.0.0.1:{14580 + hi}" in outs[lo], outs[lo]
+    for i in SHARED:
+        d = max_diff(flown(tmp_path / f"o{i}"), ref)
+        print(f"instance {i} (14549 shared) against instance {B} alone: max |Δ| {d:.3e}")
+        assert d <= 1e-9
+        assert not stats[i]["armed"] and stats[i]["rejected"] == 0
