@@ -6,6 +6,7 @@ defaults, which a SITL or PX4 left running on a shared machine holds (seen while
 written: 14540, 14580 and 18570 bound by another session's process); 3 and 4 number the same way.
 """
 import json
+import re
 import signal
 import struct
 import subprocess
@@ -154,8 +155,11 @@ def flown(out):
 
 
 def max_diff(a, b) -> float:
+    """The largest difference of two logs (a column logged as NaN, e.g. a reference not
+    defined, must be NaN in both)."""
     assert a.shape == b.shape, (a.shape, b.shape)
-    return float(np.max(np.abs(a - b)))
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    return float(np.nanmax(np.abs(a - b)))
 
 
 @pytest.fixture(scope="module")
@@ -173,56 +177,54 @@ def alone(tmp_path_factory):
     return scen, flown(tmp / "o")
 
 
-def test_two_instances_at_once_fly_as_alone_and_one_killed_harms_no_other(tmp_path, alone):
-    """Instances A and B flown at once, each by its own ``gvac offboard --instance I`` in
-    lockstep; A's controller is SIGKILLed 1 s into its flight. B's flight is the one flown alone;
-    A's up to the kill is too (the same vehicle, spawned elsewhere: each flies its own local
-    frame); A's vehicle holds (PX4's offboard-loss failsafe) and B's lands and disarms."""
+def test_four_instances_at_once_each_flies_as_alone_and_one_killed_harms_no_other(tmp_path, alone):
+    """Four vehicles at once, each flown by its own ``gvac offboard --instance I`` in lockstep:
+    A and B (≤ 9: 14540 + I each), and 10 and 11, which both send to 14549.
+
+    ``--instance 10`` listens on 14549 and hears both 11 and 12: the source lock by system id
+    (11) keeps it on its own vehicle, the other counted and named. A second process cannot
+    listen on that port too (the kernel hands each datagram to one socket), so ``--instance 11``
+    writes to its vehicle's own port (udpout 14591), and the vehicle answers the partner that
+    writes to it, as PX4's mavlink_receiver.cpp does. A's controller is SIGKILLed 1 s into its
+    flight: its vehicle holds (the offboard-loss failsafe); every other flight is the one flown
+    alone, and each lands and disarms."""
     scen, ref = alone
-    vehicles = [Vehicle(tmp_path, i, "--gcs", "off", scenario=scen) for i in (A, B)]
+    lo, hi = SHARED
+    ids = (A, B, lo, hi)
+    vehicles = {i: Vehicle(tmp_path, i, "--gcs", "off", scenario="paper" if i == A else scen) for i in ids}
+    ctl = {}
     try:
-        ctl = {i: offboard(tmp_path / f"o{i}", i, scen) for i in (A, B)}
+        ctl[lo] = offboard(tmp_path / f"o{lo}", lo, scen)
+        seen = wait_line(ctl[lo], f"autopilot {lo + 1}/1 (PX4) on udpin:0.0.0.0:14549")
+        ctl[hi] = offboard(tmp_path / f"o{hi}", hi, scen, "--connect", f"udpout:127.0.0.1:{14580 + hi}")
+        # A flies the article's 30 s scenario: killed 1 s of wall time in, it is in the air
+        # however fast lockstep runs (its figures are not compared)
+        ctl[A], ctl[B] = offboard(tmp_path / f"o{A}", A, "paper"), offboard(tmp_path / f"o{B}", B, scen)
         wait_line(ctl[A], "flying the scenario")
         time.sleep(1.0)
         ctl[A].send_signal(signal.SIGKILL)
         ctl[A].wait()
-        finish(ctl[B])
-        stats = {i: v.stop() for i, v in zip((A, B), vehicles)}
+        outs = {i: finish(ctl[i]) for i in (B, lo, hi)}
+        stats = {i: v.stop() for i, v in vehicles.items()}
     finally:
         for p in ctl.values():
             if p.poll() is None:
                 p.kill()
-        for v in vehicles:
+        for v in vehicles.values():
             v.kill()
-    d = max_diff(flown(tmp_path / f"o{B}"), ref)
-    print(f"instance {B} flown beside {A} (killed) against alone: max |Δ| {d:.3e}")
-    assert d <= 1e-9
-    assert stats[B]["flight_mode"] != "AUTO.LOITER" and not stats[B]["armed"] and stats[B]["rejected"] == 0
-    assert stats[A]["armed"] and stats[A]["flight_mode"] == "AUTO.LOITER" and stats[A]["failsafe"]
-
-
-def test_two_instances_sharing_14549_each_flown_by_its_own_process(tmp_path, alone):
-    """Instances 10 and 11 both send to 14549. ``gvac offboard --instance 10`` listens there and
-    hears both systems: the source lock by system id (11) is what keeps it on its own, the other
-    counted and named. A second process cannot listen on the same port (the kernel hands each
-    datagram to one socket), so ``--instance 11`` writes to its vehicle's own port (udpout
-    14591): PX4 answers the partner that writes to it (mavlink_receiver.cpp), as this SITL does.
-    Both flights are the one flown alone."""
-    scen, ref = alone
-    lo, hi = SHARED
-    vehicles = [Vehicle(tmp_path, i, "--gcs", "off", scenario=scen) for i in SHARED]
-    try:
-        first = offboard(tmp_path / f"o{lo}", lo, scen)
-        seen = wait_line(first, f"autopilot {lo + 1}/1 (PX4) on udpin:0.0.0.0:14549")
-        second = offboard(tmp_path / f"o{hi}", hi, scen, "--connect", f"udpout:127.0.0.1:{14580 + hi}")
-        outs = {lo: "".join(seen) + finish(first), hi: finish(second)}
-        stats = {i: v.stop() for i, v in zip(SHARED, vehicles)}
-    finally:
-        for v in vehicles:
-            v.kill()
-    assert f"another source on the link: system {hi + 1} at 127.0.0.1:{14580 + hi}" in outs[lo], outs[lo]
-    for i in SHARED:
+    assert f"another source on the link: system {hi + 1} at 127.0.0.1:{14580 + hi}" in "".join(seen) + outs[lo]
+    for i in (B, lo, hi):
         d = max_diff(flown(tmp_path / f"o{i}"), ref)
-        print(f"instance {i} (14549 shared) against instance {B} alone: max |Δ| {d:.3e}")
+        print(f"instance {i} flown beside three others against instance {B} alone: max |Δ| {d:.3e}")
         assert d <= 1e-9
         assert not stats[i]["armed"] and stats[i]["rejected"] == 0
+    # A's vehicle, its controller gone: PX4's offboard-loss failsafe, COM_OF_LOSS_T (1 s of sim
+    # time, the SITL's default) after the lockstep partner went silent (how low it was then,
+    # the machine's load decides: what it does after the hold is not asserted). The last setpoint
+    # came at most one 4 ms control period and a 1 ms physics step before the partner was
+    # called silent: 1 s − 5 ms ≤ held − silent ≤ 1 s + 1 ms, within ±10 ms
+    log = vehicles[A].log_path.read_text()
+    silent = float(re.search(r"t=\s*([\d.]+)\] Lockstep partner silent", log).group(1))
+    held = float(re.search(r"t=\s*([\d.]+)\] Failsafe: offboard signal lost, holding", log).group(1))
+    assert 1.0 - 0.01 <= held - silent <= 1.0 + 0.01, log
+    assert stats[A]["rejected"] == 0
