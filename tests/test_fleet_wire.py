@@ -19,7 +19,7 @@ import pytest
 from flight_common.frames import global_to_ned
 from gvac.common.metrics import read_log_csv
 from mavlink_bridge.link import receive
-from sitl_helpers import ROOT, listen, wait_msg
+from sitl_helpers import ROOT, listen, mavutil, wait_msg
 
 pytestmark = pytest.mark.slow      # separate processes over loopback UDP, seconds each
 
@@ -228,3 +228,33 @@ def test_four_instances_at_once_each_flies_as_alone_and_one_killed_harms_no_othe
     held = float(re.search(r"t=\s*([\d.]+)\] Failsafe: offboard signal lost, holding", log).group(1))
     assert 1.0 - 0.01 <= held - silent <= 1.0 + 0.01, log
     assert stats[A]["rejected"] == 0
+
+
+def test_an_ardupilot_instance_on_its_tcp_ports_with_its_system_id(tmp_path):
+    """``gvac sitl --autopilot ardupilot --instance 2``: SERIAL1 on TCP 5782 and SERIAL0 on 5780
+    (sim_vehicle.py -I 2), system 3 on both, SYSID_THISMAV 3 (--auto-sysid)."""
+    v = Vehicle(tmp_path, 2, "--autopilot", "ardupilot", "--gcs", "off", lockstep=False)
+    conns = []
+    try:
+        for port in (5782, 5780):
+            deadline = time.monotonic() + 30
+            while True:                     # the SITL's ports open once its imports are done
+                try:
+                    c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255,
+                                                   source_component=190, autoreconnect=False)
+                    break
+                except OSError:
+                    assert time.monotonic() < deadline and v.proc.poll() is None, v.log_path.read_text()
+                    time.sleep(0.2)
+            conns.append(c)
+            hb = c.wait_heartbeat(timeout=5)
+            assert hb.get_srcSystem() == 3 and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        conns[0].mav.param_request_read_send(3, 1, b"SYSID_THISMAV", -1)
+        pv = conns[0].recv_match(type="PARAM_VALUE", blocking=True, timeout=5,
+                                 condition="PARAM_VALUE.param_id == 'SYSID_THISMAV'")
+        assert pv is not None and pv.get_srcSystem() == 3 and pv.param_value == 3.0
+        v.stop()
+    finally:
+        for c in conns:
+            c.close()
+        v.kill()
