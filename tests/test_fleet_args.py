@@ -71,7 +71,8 @@ def test_local_frames_are_offset_by_the_spawn_in_the_world():
     """A vehicle's local NED position, about its own home, lands 2·I m east in the world's frame."""
     for i in (1, 7):
         w = world_ned((3.0, -1.0, -2.0), spawn_home(HOME, i), HOME)
-        # the frames' north axes differ by the meridians' convergence: ~1e-6 m over metres here
+        # the frames' north axes differ by the meridians' convergence, 2·I m / R · tan(47.4°):
+        # 2.4e-6 rad for I = 7, 7e-6 m over the 3 m north here
         assert math.dist(w, (3.0, -1.0 + 2.0 * i, -2.0)) < 1e-5
 
 
