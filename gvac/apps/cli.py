@@ -124,7 +124,7 @@ def cmd_sitl(args) -> int:
 
     from sitl_plant.autopilot.server import SitlOptions, SitlServer
 
-    from gvac.apps.fleet_args import describe_instance, sitl_with_instance
+    from gvac.apps.fleet_args import describe_instance, run_fleet, sitl_with_instance
 
     import gvac.common.config as config
     from gvac.sim.flight import make_plant
@@ -132,8 +132,11 @@ def cmd_sitl(args) -> int:
     _positive("--physics-rate", args.physics_rate)
     vehicle = config.load("vehicle", args.vehicle)
     scen = config.load("scenario", args.scenario)
-    plant = make_plant(vehicle, scen, args.physics_rate or scen.physics_rate_hz)
-    plant.disturbance_t0 = float("inf")       # the scenario's clock starts at the first arming
+
+    def new_plant():
+        plant = make_plant(vehicle, scen, args.physics_rate or scen.physics_rate_hz)
+        plant.disturbance_t0 = float("inf")       # the scenario's clock starts at the first arming
+        return plant
     gcs = None if args.gcs == "off" else _hostport(args.gcs)
     opts = SitlOptions(offboard_remote=_hostport(args.offboard), offboard_local_port=args.offboard_local_port,
                        gcs_remote=gcs, gcs_local_port=args.gcs_local_port, lockstep=args.lockstep,
@@ -143,11 +146,13 @@ def cmd_sitl(args) -> int:
                        lockstep_spin_s=without_spin(args.spin_ms, grant, "sitl"), autopilot=args.autopilot,
                        serial0_port=args.serial0_port, serial1_port=args.serial1_port,
                        refuse_message_interval=args.refuse_message_interval, px4_version=px4_version)
+    if args.vehicles is not None:                 # N vehicles in this process (docs/fleet.md)
+        return run_fleet(args, opts, new_plant)
     opts = sitl_with_instance(args, opts)
     if args.instance is not None:
         print(describe_instance(opts, args.instance), flush=True)
     try:
-        server = SitlServer(plant, opts)
+        server = SitlServer(new_plant(), opts)
     except OSError as e:
         raise ConfigError(f"command line: cannot open the SITL's ports: {e.strerror or e}") from None
 

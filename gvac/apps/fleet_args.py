@@ -14,8 +14,10 @@ ports and system id (``sitl_plant.autopilot.instances``; docs/fleet.md).
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from mavlink_bridge.urls import UrlError, parse_url
-from sitl_plant.autopilot.instances import instance_ports, spawn_offset_ned, with_instance
+from sitl_plant.autopilot.instances import MAX_INSTANCE, instance_ports, spawn_offset_ned, with_instance
 
 from gvac.common.config import ConfigError
 
@@ -113,3 +115,45 @@ def offboard_instance(args) -> tuple[str, int | None]:
                               f"{' or '.join(map(str, own))}); give one or the other")
         url = args.connect
     return url, ports.system_id
+
+
+def fleet_options(args, options) -> list:
+    """``gvac sitl --vehicles N [--instance I]``: the N vehicles' options (instances I … I+N−1);
+    a port flag, --lockstep or a count out of range refused (ConfigError)."""
+    first, n = args.instance or 0, args.vehicles
+    if not isinstance(n, int) or not 1 <= n <= MAX_INSTANCE + 1 - first:
+        raise ConfigError(f"command line: --vehicles {n}: 1 to {MAX_INSTANCE + 1 - first} from instance {first}")
+    if args.lockstep:
+        raise ConfigError("command line: --vehicles runs in real time; lockstep for a fleet is not built "
+                          "(docs/fleet.md)")
+    for dest in SITL_PORT_FLAGS:
+        value = getattr(args, dest)
+        if given(value) and value != "off":
+            raise ConfigError(f"command line: {_flag(dest)} {value}: with --vehicles each vehicle is on its "
+                              "instance's ports; give --instance for the first")
+    return [replace(with_instance(options, first + k), stats_out=None) for k in range(n)]
+
+
+def run_fleet(args, options, new_plant) -> int:
+    """Build the fleet (``new_plant()``: one vehicle's plant) and run it until SIGINT/SIGTERM."""
+    import signal
+
+    from sitl_plant.autopilot.fleet import Fleet
+    from sitl_plant.autopilot.server import SitlServer
+
+    servers = []
+    try:
+        for opts in fleet_options(args, options):
+            servers.append(SitlServer(new_plant(), opts))
+    except OSError as e:
+        for srv in servers:
+            srv.close()
+        raise ConfigError(f"command line: cannot open the fleet's ports: {e.strerror or e}") from None
+    fleet = Fleet(servers, stats_out=options.stats_out)
+
+    def stop(signum, frame):
+        fleet.stop = True
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    fleet.run()
+    return 0
