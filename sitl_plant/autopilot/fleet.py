@@ -1,5 +1,5 @@
-"""N vehicles in one SITL process, on one clock, in one world (``gvac sitl --vehicles N``;
-issue 21 item 1, first step; docs/fleet.md).
+"""N vehicles in one SITL process, on one clock, in one world (``gvac sitl --vehicles N``:
+docs/fleet.md).
 
 ``Fleet`` runs N of the per-vehicle servers (``server.SitlServer``, each built on its instance's
 ports, system id and spawn point by ``instances.with_instance``: its own commander, onboard
