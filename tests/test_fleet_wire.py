@@ -110,13 +110,19 @@ def param_of(gcs, addr, system: int, name: bytes, timeout: float = 5.0):
     return got, answered
 
 
-def test_each_instance_on_its_own_port_and_one_ground_station_sees_them_all(tmp_path):
+@pytest.mark.parametrize("shape", ["processes", "fleet"])
+def test_each_instance_on_its_own_port_and_one_ground_station_sees_them_all(tmp_path, shape):
     """A pymavlink client on 14540 + I hears system I + 1 only; a ground station on 14550 hears
     both from their own ports (18570 + I), reads each one's MAV_SYS_ID by target_system, and
-    each one's HOME_POSITION is its spawn point, 2 m east per instance."""
+    each one's HOME_POSITION is its spawn point, 2 m east per instance. The same whether the two
+    vehicles are two ``gvac sitl --instance I`` processes or one ``gvac sitl --vehicles 2
+    --instance 3`` (whose world reports them 2 m apart, no collision)."""
     clients = {i: listen(14540 + i) for i in (A, B)}
     gcs = listen(14550)
-    vehicles = [Vehicle(tmp_path, i, lockstep=False) for i in (A, B)]
+    if shape == "fleet":
+        vehicles = [Vehicle(tmp_path, A, "--vehicles", "2", lockstep=False)]
+    else:
+        vehicles = [Vehicle(tmp_path, i, lockstep=False) for i in (A, B)]
     try:
         for i in (A, B):
             wait_msg(clients[i], "HEARTBEAT", timeout=30)           # started (imports take seconds)
@@ -144,6 +150,11 @@ def test_each_instance_on_its_own_port_and_one_ground_station_sees_them_all(tmp_
             v.kill()
         for c in (*clients.values(), gcs):
             c.close()
+    if shape == "fleet":
+        (world,) = [s["world"] for s in stats]
+        assert world["collisions"] == [] and world["min_separation_pair"] == [A + 1, B + 1]
+        assert abs(world["min_separation_m"] - 2.0) < 1e-6
+        stats = [stats[0]["vehicles"][str(i + 1)] for i in (A, B)]
     # the request sent to the wrong vehicle: counted there as for another target, never applied
     assert [s["counters"]["wrong_target"] for s in stats] == [1, 1]
 
