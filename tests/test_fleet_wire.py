@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from flight_common.frames import global_to_ned
-from gvac.common.metrics import read_log_csv
+from figures import REAL_TIME
+from gvac.common.metrics import LOG_COLUMNS, read_log_csv
 from mavlink_bridge.link import receive
 from sitl_helpers import ROOT, listen, mavutil, wait_msg
 
@@ -269,3 +270,45 @@ def test_an_ardupilot_instance_on_its_tcp_ports_with_its_system_id(tmp_path):
         for c in conns:
             c.close()
         v.kill()
+
+
+def max_errors_after(log, t0: float) -> dict:
+    """Max |e| per channel after ``t0`` [s] of a log (its columns: gvac.common.metrics.LOG_COLUMNS)."""
+    col = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    after = log[:, col["t"]] >= t0
+    return {c: float(np.max(np.abs(log[after, col[f"err_{c}"]]))) for c in ("z", "roll", "pitch", "yaw")}
+
+
+def test_a_fleet_process_flown_in_real_time_by_a_controller_per_vehicle(tmp_path, alone):
+    """``gvac sitl --vehicles 2 --instance 3`` in real time, each vehicle flown by its own
+    ``gvac offboard --instance I``: both fly the 4 s flight, each within the real-time margin
+    (tests/figures.py REAL_TIME, 3×) of the lockstep flight alone, land and disarm; the world
+    reports their minimum separation, no collision."""
+    scen, ref = alone
+    fleet = Vehicle(tmp_path, A, "--vehicles", "2", "--gcs", "off", lockstep=False, scenario=scen)
+    try:
+        ctl = {i: offboard(tmp_path / f"o{i}", i, scen) for i in (A, B)}
+        for i in (A, B):
+            finish(ctl[i])
+        stats = fleet.stop()
+    finally:
+        for p in ctl.values():
+            if p.poll() is None:
+                p.kill()
+        fleet.kill()
+    bound = {c: REAL_TIME * e for c, e in max_errors_after(ref, 2.0).items()}
+    for i in (A, B):
+        got = max_errors_after(flown(tmp_path / f"o{i}"), 2.0)
+        print(f"instance {i} in the fleet, real time: max |e| after 2 s {got}; lockstep alone × 3: {bound}")
+        assert all(got[c] <= bound[c] for c in got), (got, bound)
+        v = stats["vehicles"][str(i + 1)]
+        assert not v["armed"] and v["rejected"] == 0 and v["counters"]["setpoints_applied"] > 900
+    world = stats["world"]
+    assert world["collisions"] == [] and world["min_separation_pair"] == [A + 1, B + 1]
+    # they start 2 m apart and the article's scenario does not hold horizontal position (each
+    # drifts on its own in real time: measured 1.93 m at the closest once): no closer than the
+    # sum of the rotor-tip radii (no collision), and never further than the start
+    tips = 2 * 0.2 * (1 + 1 / 2 ** 0.5)
+    print(f"fleet: minimum separation {world['min_separation_m']:.3f} m at t={world['min_separation_t_s']} s")
+    assert tips < world["min_separation_m"] <= 2.0 + 1e-9
+    print(f"fleet: late or missing setpoints {[stats['vehicles'][str(i + 1)]['late_or_missing_setpoints'] for i in (A, B)]}")
