@@ -281,15 +281,19 @@ def max_errors_after(log, t0: float) -> dict:
 
 def test_a_fleet_process_flown_in_real_time_by_a_controller_per_vehicle(tmp_path, alone):
     """``gvac sitl --vehicles 2 --instance 3`` in real time, each vehicle flown by its own
-    ``gvac offboard --instance I``: both fly the 4 s flight, each within the real-time margin
-    (tests/figures.py REAL_TIME, 3×) of the lockstep flight alone, land and disarm; the world
-    reports their minimum separation, no collision."""
+    ``gvac offboard --instance I``; A's controller is SIGKILLed 1 s into its flight. B flies the
+    4 s flight within the real-time margin (tests/figures.py REAL_TIME, 3×) of the lockstep
+    flight alone, lands and disarms; A's vehicle, in the same process, takes PX4's offboard-loss
+    failsafe (said under its system id); the world reports the minimum separation, no collision."""
     scen, ref = alone
     fleet = Vehicle(tmp_path, A, "--vehicles", "2", "--gcs", "off", lockstep=False, scenario=scen)
     try:
-        ctl = {i: offboard(tmp_path / f"o{i}", i, scen) for i in (A, B)}
-        for i in (A, B):
-            finish(ctl[i])
+        ctl = {i: offboard(tmp_path / f"o{i}", i, "paper" if i == A else scen) for i in (A, B)}
+        wait_line(ctl[A], "flying the scenario")
+        time.sleep(1.0)
+        ctl[A].send_signal(signal.SIGKILL)
+        ctl[A].wait()
+        finish(ctl[B])
         stats = fleet.stop()
     finally:
         for p in ctl.values():
@@ -297,18 +301,20 @@ def test_a_fleet_process_flown_in_real_time_by_a_controller_per_vehicle(tmp_path
                 p.kill()
         fleet.kill()
     bound = {c: REAL_TIME * e for c, e in max_errors_after(ref, 2.0).items()}
-    for i in (A, B):
-        got = max_errors_after(flown(tmp_path / f"o{i}"), 2.0)
-        print(f"instance {i} in the fleet, real time: max |e| after 2 s {got}; lockstep alone × 3: {bound}")
-        assert all(got[c] <= bound[c] for c in got), (got, bound)
-        v = stats["vehicles"][str(i + 1)]
-        assert not v["armed"] and v["rejected"] == 0 and v["counters"]["setpoints_applied"] > 900
+    got = max_errors_after(flown(tmp_path / f"o{B}"), 2.0)
+    print(f"instance {B} in the fleet, real time: max |e| after 2 s {got}; lockstep alone × 3: {bound}")
+    assert all(got[c] <= bound[c] for c in got), (got, bound)
+    v = stats["vehicles"][str(B + 1)]
+    assert not v["armed"] and v["rejected"] == 0 and v["counters"]["setpoints_applied"] > 900
+    assert f"[system {A + 1}] [sitl t=" in fleet.log_path.read_text()
+    assert re.search(rf"\[system {A + 1}\] \[sitl t=\s*[\d.]+\] Failsafe: offboard signal lost, holding",
+                     fleet.log_path.read_text())
     world = stats["world"]
     assert world["collisions"] == [] and world["min_separation_pair"] == [A + 1, B + 1]
     # they start 2 m apart and the article's scenario does not hold horizontal position (each
-    # drifts on its own in real time: measured 1.93 m at the closest once): no closer than the
+    # drifts on its own in real time: measured 1.57 m at the closest once): no closer than the
     # sum of the rotor-tip radii (no collision), and never further than the start
     tips = 2 * 0.2 * (1 + 1 / 2 ** 0.5)
-    print(f"fleet: minimum separation {world['min_separation_m']:.3f} m at t={world['min_separation_t_s']} s")
+    print(f"fleet: minimum separation {world['min_separation_m']:.3f} m at t={world['min_separation_t_s']} s; "
+          f"late or missing setpoints of {B + 1}: {v['late_or_missing_setpoints']} of {v['cycles']}")
     assert tips < world["min_separation_m"] <= 2.0 + 1e-9
-    print(f"fleet: late or missing setpoints {[stats['vehicles'][str(i + 1)]['late_or_missing_setpoints'] for i in (A, B)]}")

@@ -134,6 +134,13 @@ def fleet_options(args, options) -> list:
     return [replace(with_instance(options, first + k), stats_out=None) for k in range(n)]
 
 
+def _said_by(system_id: int):
+    """A vehicle's log in a fleet: each line headed by its system id."""
+    def say(*parts, **kw):
+        print(f"[system {system_id}]", *parts, **kw)
+    return say
+
+
 def run_fleet(args, options, new_plant) -> int:
     """Build the fleet (``new_plant()``: one vehicle's plant) and run it until SIGINT/SIGTERM."""
     import signal
@@ -144,7 +151,7 @@ def run_fleet(args, options, new_plant) -> int:
     servers = []
     try:
         for opts in fleet_options(args, options):
-            servers.append(SitlServer(new_plant(), opts))
+            servers.append(SitlServer(new_plant(), opts, log=_said_by(opts.system_id)))
     except OSError as e:
         for srv in servers:
             srv.close()

@@ -150,7 +150,7 @@ class Fleet:
     # ------------------------------------------------------------------ the run
     def run(self) -> None:
         for srv in self.servers:
-            srv.say(f"[sitl {srv.opt.system_id}] " + srv.personality.describe(srv.links, srv.opt))
+            srv.say("[sitl] " + srv.personality.describe(srv.links, srv.opt))
             srv.send_heartbeats()
         self.say(f"[fleet] {len(self.servers)} vehicles, real time, physics {self.phys_hz:.0f} Hz")
         try:
