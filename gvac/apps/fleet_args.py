@@ -119,13 +119,10 @@ def offboard_instance(args) -> tuple[str, int | None]:
 
 def fleet_options(args, options) -> list:
     """``gvac sitl --vehicles N [--instance I]``: the N vehicles' options (instances I … I+N−1);
-    a port flag, --lockstep or a count out of range refused (ConfigError)."""
+    a port flag or a count out of range refused (ConfigError)."""
     first, n = args.instance or 0, args.vehicles
     if not isinstance(n, int) or not 1 <= n <= MAX_INSTANCE + 1 - first:
         raise ConfigError(f"command line: --vehicles {n}: 1 to {MAX_INSTANCE + 1 - first} from instance {first}")
-    if args.lockstep:
-        raise ConfigError("command line: --vehicles runs in real time; lockstep for a fleet is not built "
-                          "(docs/fleet.md)")
     for dest in SITL_PORT_FLAGS:
         value = getattr(args, dest)
         if given(value) and value != "off":

@@ -185,7 +185,7 @@ def _add_sitl_parser(sub) -> argparse.ArgumentParser:
                         "(px4 -i I) and sim_vehicle.py -I I number them, spawned 2·I m east (docs/fleet.md)")
     p.add_argument("--vehicles", type=int, default=None, metavar="N",
                    help="N vehicles in this process, on instances I..I+N-1 (--instance I, default 0), one clock "
-                        "(real time), one world: collisions and the minimum separation (docs/fleet.md)")
+                        "(real time or --lockstep), one world: collisions and the minimum separation (docs/fleet.md)")
     p.add_argument("--scenario", default="paper", help="disturbances, noise, mismatch and seed of this scenario")
     p.add_argument("--vehicle", default="default")
     p.add_argument("--physics-rate", type=float, default=None, metavar="HZ")

@@ -3,7 +3,8 @@ docs/fleet.md).
 
 ``Fleet`` runs N of the per-vehicle servers (``server.SitlServer``, each built on its instance's
 ports, system id and spawn point by ``instances.with_instance``: its own commander, onboard
-loops, streams, parameters, counters and signing) on one wall clock, in real time: every
+loops, streams, parameters, counters and signing) on one clock — the wall clock, or in
+lockstep ``fleet_clock.FleetLockstep``, each vehicle waiting for its own setpoint: every
 physics step, each vehicle's plant steps, then the world is judged, then each vehicle sends
 what is due; one select waits on every vehicle's sockets and hands each datagram to the
 vehicle whose socket it came to. The per-vehicle plants (the scalar ``Plant`` the servers
@@ -20,7 +21,6 @@ separation over the run (time and pair) is reported in the stats.
 Decisions: the rotor-tip radius of a vehicle is ``rotor_tip_radius_m``: the arm length plus the
 largest propeller an X frame of that arm carries without two adjacent discs overlapping (they
 are arm·√2 apart, so a radius of arm/√2): arm · (1 + 1/√2), 0.341 m for the article's 0.2 m arm.
-Lockstep is not built for a fleet (docs/fleet.md says why: one clock for N lockstep partners).
 """
 from __future__ import annotations
 
@@ -34,6 +34,7 @@ from pathlib import Path
 from mavlink_bridge.link import mavlink2 as mavlink
 
 from sitl_plant.autopilot.clock import MAX_BEHIND_STEPS, WallClock
+from sitl_plant.autopilot.fleet_clock import FleetLockstep
 from sitl_plant.autopilot.instances import world_ned
 
 
@@ -86,7 +87,7 @@ class World:
 
 
 class Fleet:
-    """N ``SitlServer``s on one clock in one world (real time)."""
+    """N ``SitlServer``s on one clock in one world."""
 
     def __init__(self, servers: list, say=print, clock=WallClock, stats_out: Path | None = None):
         rates = {s.phys_hz for s in servers}
@@ -118,7 +119,7 @@ class Fleet:
             srv.send_streams()
 
     def judge(self) -> None:
-        t = self.servers[0].t
+        t = max(s.t for s in self.servers)      # the world's: the earliest-booted vehicle's time
         for c in self.world.judge(t, [s.plant.true_state().p_ned_m for s in self.servers]):
             index = {s.opt.system_id: k for k, s in enumerate(self.servers)}
             self.say(f"[fleet t={t:7.3f}] collision: systems {c.pair[0]} and {c.pair[1]}, centres "
@@ -152,11 +153,16 @@ class Fleet:
         for srv in self.servers:
             srv.say("[sitl] " + srv.personality.describe(srv.links, srv.opt))
             srv.send_heartbeats()
-        self.say(f"[fleet] {len(self.servers)} vehicles, real time, physics {self.phys_hz:.0f} Hz")
+        lock = FleetLockstep(self, self.clock) if any(s.opt.lockstep for s in self.servers) else None
+        self.say(f"[fleet] {len(self.servers)} vehicles, {'lockstep' if lock else 'real time'}, "
+                 f"physics {self.phys_hz:.0f} Hz")
         try:
             wall0, step0 = self.clock.now(), self.servers[0].plant.steps
             while not self.stop and not any(s._should_stop() for s in self.servers):
-                wall0, step0 = self.iteration(wall0, step0)
+                if lock is not None:
+                    lock.iteration()
+                else:
+                    wall0, step0 = self.iteration(wall0, step0)
         finally:
             self.close()
 
@@ -176,7 +182,8 @@ class Fleet:
         return wall0, step0
 
     def stats(self) -> dict:
-        return {"mode": "realtime", "vehicles": {str(s.opt.system_id): s.stats() for s in self.servers},
+        mode = "lockstep" if any(s.opt.lockstep for s in self.servers) else "realtime"
+        return {"mode": mode, "vehicles": {str(s.opt.system_id): s.stats() for s in self.servers},
                 "world": self.world.stats()}
 
     def close(self) -> None:
