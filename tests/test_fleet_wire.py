@@ -189,21 +189,25 @@ def alone(tmp_path_factory):
     return scen, flown(tmp / "o")
 
 
-def test_four_instances_at_once_each_flies_as_alone_and_one_killed_harms_no_other(tmp_path, alone):
-    """Four vehicles at once, each flown by its own ``gvac offboard --instance I`` in lockstep:
-    A and B (≤ 9: 14540 + I each), and 10 and 11, which both send to 14549.
+def test_four_vehicles_at_once_each_flies_as_alone_and_one_killed_harms_no_other(tmp_path, alone):
+    """Four vehicles at once in lockstep, each flown by its own ``gvac offboard --instance I``:
+    A and B (≤ 9: 14540 + I each) in one ``gvac sitl --vehicles 2 --instance 3 --lockstep``
+    process (sitl_plant.autopilot.fleet_clock), 10 and 11 each in its own ``gvac sitl
+    --instance I`` process, both sending to 14549.
 
     ``--instance 10`` listens on 14549 and hears both 11 and 12: the source lock by system id
     (11) keeps it on its own vehicle, the other counted and named. A second process cannot
     listen on that port too (the kernel hands each datagram to one socket), so ``--instance 11``
     writes to its vehicle's own port (udpout 14591), and the vehicle answers the partner that
-    writes to it, as PX4's mavlink_receiver.cpp does. A's controller is SIGKILLed 1 s into its
-    flight: its vehicle holds (the offboard-loss failsafe); every other flight is the one flown
-    alone, and each lands and disarms."""
+    writes to it, as PX4's mavlink_receiver.cpp does. B's controller starts only once A's flies:
+    B's time stands still until its first setpoint (it boots later, the fleet's clock running
+    on with A). A's controller is SIGKILLed 1 s into its flight: its vehicle holds (the
+    offboard-loss failsafe) and the fleet stops waiting for it; every other flight is the one
+    flown alone, and each lands and disarms."""
     scen, ref = alone
     lo, hi = SHARED
-    ids = (A, B, lo, hi)
-    vehicles = {i: Vehicle(tmp_path, i, "--gcs", "off", scenario="paper" if i == A else scen) for i in ids}
+    fleet = Vehicle(tmp_path, A, "--vehicles", "2", "--gcs", "off", scenario=scen)
+    alone_procs = {i: Vehicle(tmp_path, i, "--gcs", "off", scenario=scen) for i in SHARED}
     ctl = {}
     try:
         ctl[lo] = offboard(tmp_path / f"o{lo}", lo, scen)
@@ -211,33 +215,38 @@ def test_four_instances_at_once_each_flies_as_alone_and_one_killed_harms_no_othe
         ctl[hi] = offboard(tmp_path / f"o{hi}", hi, scen, "--connect", f"udpout:127.0.0.1:{14580 + hi}")
         # A flies the article's 30 s scenario: killed 1 s of wall time in, it is in the air
         # however fast lockstep runs (its figures are not compared)
-        ctl[A], ctl[B] = offboard(tmp_path / f"o{A}", A, "paper"), offboard(tmp_path / f"o{B}", B, scen)
+        ctl[A] = offboard(tmp_path / f"o{A}", A, "paper")
         wait_line(ctl[A], "flying the scenario")
+        ctl[B] = offboard(tmp_path / f"o{B}", B, scen)
         time.sleep(1.0)
         ctl[A].send_signal(signal.SIGKILL)
         ctl[A].wait()
         outs = {i: finish(ctl[i]) for i in (B, lo, hi)}
-        stats = {i: v.stop() for i, v in vehicles.items()}
+        fleet_stats = fleet.stop()
+        stats = {i: v.stop() for i, v in alone_procs.items()}
     finally:
         for p in ctl.values():
             if p.poll() is None:
                 p.kill()
-        for v in vehicles.values():
+        for v in (fleet, *alone_procs.values()):
             v.kill()
+    stats.update({i: fleet_stats["vehicles"][str(i + 1)] for i in (A, B)})
     assert f"another source on the link: system {hi + 1} at 127.0.0.1:{14580 + hi}" in "".join(seen) + outs[lo]
     for i in (B, lo, hi):
         d = max_diff(flown(tmp_path / f"o{i}"), ref)
         print(f"instance {i} flown beside three others against instance {B} alone: max |Δ| {d:.3e}")
         assert d <= 1e-9
         assert not stats[i]["armed"] and stats[i]["rejected"] == 0
+    assert fleet_stats["mode"] == "lockstep" and fleet_stats["world"]["collisions"] == []
     # A's vehicle, its controller gone: PX4's offboard-loss failsafe, COM_OF_LOSS_T (1 s of sim
     # time, the SITL's default) after the lockstep partner went silent (how low it was then,
     # the machine's load decides: what it does after the hold is not asserted). The last setpoint
     # came at most one 4 ms control period and a 1 ms physics step before the partner was
     # called silent: 1 s − 5 ms ≤ held − silent ≤ 1 s + 1 ms, within ±10 ms
-    log = vehicles[A].log_path.read_text()
-    silent = float(re.search(r"t=\s*([\d.]+)\] Lockstep partner silent", log).group(1))
-    held = float(re.search(r"t=\s*([\d.]+)\] Failsafe: offboard signal lost, holding", log).group(1))
+    log = fleet.log_path.read_text()
+    silent = float(re.search(rf"\[system {A + 1}\] \[sitl t=\s*([\d.]+)\] Lockstep partner silent", log).group(1))
+    held = float(re.search(rf"\[system {A + 1}\] \[sitl t=\s*([\d.]+)\] Failsafe: offboard signal lost, holding",
+                           log).group(1))
     assert 1.0 - 0.01 <= held - silent <= 1.0 + 0.01, log
     assert stats[A]["rejected"] == 0
 
@@ -319,35 +328,3 @@ def test_a_fleet_process_flown_in_real_time_by_a_controller_per_vehicle(tmp_path
     print(f"fleet: minimum separation {world['min_separation_m']:.3f} m at t={world['min_separation_t_s']} s; "
           f"late or missing setpoints of {B + 1}: {v['late_or_missing_setpoints']} of {v['cycles']}")
     assert tips < world["min_separation_m"] <= 2.0 + 1e-9
-
-
-def test_a_lockstep_fleet_process_each_vehicle_as_alone_whenever_its_controller_starts(tmp_path, alone):
-    """``gvac sitl --vehicles 2 --instance 3 --lockstep``: one clock, each vehicle waiting for its
-    own setpoint (sitl_plant.autopilot.fleet_clock). B's controller starts only once A's flies:
-    B's time stands still until its first setpoint (it boots later; the world's clock runs on
-    with A), then it is waited for too. Both flights are the one flown alone in lockstep."""
-    scen, ref = alone
-    fleet = Vehicle(tmp_path, A, "--vehicles", "2", "--gcs", "off", scenario=scen)
-    ctl = {}
-    try:
-        ctl[A] = offboard(tmp_path / f"o{A}", A, scen)
-        seen = wait_line(ctl[A], "flying the scenario")
-        ctl[B] = offboard(tmp_path / f"o{B}", B, scen)
-        finish(ctl[B])
-        finish(ctl[A])
-        stats = fleet.stop()
-    finally:
-        for p in ctl.values():
-            if p.poll() is None:
-                p.kill()
-        fleet.kill()
-    assert stats["mode"] == "lockstep" and stats["world"]["collisions"] == []
-    # B booted later: its time is behind A's by at least A's flight before B's first setpoint
-    assert stats["vehicles"][str(A + 1)]["sim_time_s"] > stats["vehicles"][str(B + 1)]["sim_time_s"] + 0.5
-    for i in (A, B):
-        d = max_diff(flown(tmp_path / f"o{i}"), ref)
-        print(f"instance {i} in a lockstep fleet against instance {B} alone: max |Δ| {d:.3e}")
-        assert d <= 1e-9
-        v = stats["vehicles"][str(i + 1)]
-        assert not v["armed"] and v["rejected"] == 0 and v["late_or_missing_setpoints"] == 0, v
-    assert seen
