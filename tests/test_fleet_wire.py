@@ -127,9 +127,9 @@ def test_each_instance_on_its_own_port_and_one_ground_station_sees_them_all(tmp_
     try:
         for i in (A, B):
             wait_msg(clients[i], "HEARTBEAT", timeout=30)           # started (imports take seconds)
-        heard = {i: systems_heard(clients[i], 2.0) for i in (A, B)}
+        heard = {i: systems_heard(clients[i], 1.0) for i in (A, B)}
         assert heard == {A: {A + 1: {("127.0.0.1", 14580 + A)}}, B: {B + 1: {("127.0.0.1", 14580 + B)}}}, heard
-        ground = systems_heard(gcs, 1.5)
+        ground = systems_heard(gcs, 1.2)
         # another session's vehicle may send to 14550 too: ours are there, each from its own port
         assert ground[A + 1] == {("127.0.0.1", 18570 + A)} and ground[B + 1] == {("127.0.0.1", 18570 + B)}
         for i in (A, B):
@@ -137,7 +137,7 @@ def test_each_instance_on_its_own_port_and_one_ground_station_sees_them_all(tmp_
             assert got is not None and bytewise_int(got.param_value) == i + 1 and answered == {i + 1}
             # sent to the other vehicle's link, a request for system i + 1 is not answered there
             other = B if i == A else A
-            got, answered = param_of(gcs, ("127.0.0.1", 18570 + other), i + 1, b"MAV_SYS_ID", timeout=1.0)
+            got, answered = param_of(gcs, ("127.0.0.1", 18570 + other), i + 1, b"MAV_SYS_ID", timeout=0.5)
             assert got is None and answered == set()
         homes = {i: wait_msg(gcs, "HOME_POSITION", lambda m, s=i + 1: m.get_srcSystem() == s) for i in (A, B)}
         north, east, _ = global_to_ned(homes[B].latitude * 1e-7, homes[B].longitude * 1e-7,

@@ -11,6 +11,10 @@ ports and system id (``sitl_plant.autopilot.instances``; docs/fleet.md).
   one of the instance's own (PX4: 14540+I or 14549 where it sends, 14580+I where it listens —
   udpout there: PX4 answers the partner that writes to it; ArduPilot: SERIAL1 or SERIAL0);
   another port, a serial device, or a ``--sysid`` ≠ I + 1 is refused with one line (exit 2).
+- ``gvac sitl --vehicles N [--instance I]``: N vehicles on instances I … I+N−1 in one process
+  (``fleet_options``, ``run_fleet``: ``sitl_plant.autopilot.fleet``); any port flag is refused
+  there (each vehicle is on its instance's ports), and each vehicle's log lines are headed by
+  its system id.
 """
 from __future__ import annotations
 
