@@ -112,3 +112,18 @@ def test_the_refusal_is_one_line_and_exit_2():
         assert r.returncode == 2 and "[sitl] real time" not in r.stdout, r.stdout + r.stderr   # no port opened
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and "contradicts --instance 3" in lines[0], r.stderr
+
+
+def test_a_fleet_is_on_consecutive_instances_and_refuses_port_flags():
+    from gvac.apps.fleet_args import fleet_options
+    opts = fleet_options(parse("sitl", "--vehicles", "3", "--instance", "8"), SitlOptions())
+    assert [(o.system_id, o.offboard_remote[1], o.offboard_local_port) for o in opts] == \
+        [(9, 14548, 14588), (10, 14549, 14589), (11, 14549, 14590)]
+    assert all(o.stats_out is None for o in opts)           # the fleet writes one stats file
+    for argv, named in ((("--vehicles", "0"), "--vehicles 0: 1 to 255 from instance 0"),
+                        (("--vehicles", "3", "--instance", "253"), "--vehicles 3: 1 to 2 from instance 253"),
+                        (("--vehicles", "2", "--offboard-local-port", "0"), "--offboard-local-port 0: with --vehicles")):
+        with pytest.raises(ConfigError) as e:
+            fleet_options(parse("sitl", *argv), SitlOptions())
+        assert named in str(e.value)
+    assert len(fleet_options(parse("sitl", "--vehicles", "2", "--gcs", "off"), SitlOptions(gcs_remote=None))) == 2
