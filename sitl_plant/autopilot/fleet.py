@@ -11,8 +11,8 @@ vehicle whose socket it came to. The per-vehicle plants (the scalar ``Plant`` th
 fly) step one after the other in this loop: the batch plant (``sitl_plant.physics.batch``)
 does not step them yet (decision: not shown bit-equal to the scalar plant here).
 
-One world (``World``): each vehicle's position, local to its own home, is put into instance
-``first``'s frame (``instances.world_ned``); two vehicles whose centres are closer than the
+One world (``World``): each vehicle's position, local to its own home, is put into the first
+vehicle's frame (``instances.world_ned``); two vehicles whose centres are closer than the
 sum of their rotor-tip radii collide: both fall (their rotors stop for good, as broken
 propellers would: ``Fleet.step_vehicle``), the collision is logged with its time, the pair's
 system ids and the distance, told to both (STATUSTEXT CRITICAL), and counted; the minimum
