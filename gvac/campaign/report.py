@@ -18,35 +18,11 @@ from types import SimpleNamespace
 import numpy as np
 
 from gvac.law.controller import CHANNELS
+from gvac.campaign.fault_spec import FAULT_DISPERSIONS
 from gvac.campaign.spec import DISPERSIONS, Campaign
+from gvac.campaign.stats import Z95, bootstrap_median_ci, wilson_interval  # noqa: F401
 
-Z95 = 1.959963984540054
 UNIT = {"z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
-
-
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion k/n."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    den = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
-    lo = 0.0 if k == 0 else max(0.0, centre - half)
-    hi = 1.0 if k == n else min(1.0, centre + half)
-    return (lo, hi)
-
-
-def bootstrap_median_ci(x: np.ndarray, rng: np.random.Generator, n_boot: int = 2000,
-                        level: float = 0.95) -> tuple[float, float, float]:
-    """(median, lower, upper): percentile bootstrap of the median."""
-    x = np.asarray(x, dtype=float)
-    if x.size == 0:
-        return (math.nan, math.nan, math.nan)
-    idx = rng.integers(0, x.size, (n_boot, x.size))
-    meds = np.median(x[idx], axis=1)
-    a = (1.0 - level) / 2.0
-    return (float(np.median(x)), float(np.quantile(meds, a)), float(np.quantile(meds, 1.0 - a)))
 
 
 def rankdata(x: np.ndarray) -> np.ndarray:
@@ -73,6 +49,7 @@ def dispersed_columns(cols: dict) -> list[str]:
     names = []
     for k in DISPERSIONS:
         names += [f"{k}_{a}" for a in "xyz"] if k == "inertia_scale" else [k]
+    names += [k for k in FAULT_DISPERSIONS]
     names += [c for c in cols if c.startswith("param:")]
     out = []
     for c in names:
@@ -103,26 +80,53 @@ def _f(x, fmt=".3g") -> str:
 
 
 def write_report(table, camp: Campaign, out: Path) -> dict:
-    """report.md and rmse.png, failure.png, sensitivity.png, claim.png in ``out``; returns the
-    figures (also what tests check)."""
+    """report.md and rmse.png, failure.png, sensitivity.png, claim.png (faults.png with faults)
+    in ``out``; returns the figures (also what tests check). With several scenarios: the
+    failure rate over all of them first, then each scenario's sections and figures (named
+    ``…-SCENARIO.png``); the figures then are ``{"failure": …, "scenarios": {name: …}}``."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cols = table.to_pydict()
-    r = SimpleNamespace(plt=plt, out=out, cols=cols, ctrl=np.array(cols["controller"]),
-                        labels=list(camp.controllers), div=np.array(cols["diverged"], dtype=bool),
-                        figures={"failure": {}, "rmse": {}, "sensitivity": {}, "claim": {}})
+    names = list(camp.scenarios)
     lines = [f"# Campaign `{Path(camp.source).name}`", "",
-             f"{camp.draws} draws × {len(r.labels)} controllers = {len(r.ctrl)} runs of the "
-             f"`{camp.scenario_name}` scenario ({camp.scenario.duration_s:g} s, physics "
-             f"{camp.scenario.physics_rate_hz:g} Hz, control {camp.scenario.control_rate_hz:g} Hz), "
-             f"campaign seed {camp.seed}. Every controller flew the same draws. RMSE and max |e| "
-             f"are after t ≥ {camp.scenario.settle_after_s:g} s; `diverged`: any |error| above 1 m or "
-             "1 rad, or a non-finite state.", ""]
-    lines += _failure_section(r) + _rmse_section(r) + _sensitivity_section(r) + _claim_section(r, camp)
+             f"{camp.draws} draws × {len(camp.controllers)} controllers × {len(names)} scenario(s) = "
+             f"{len(cols['controller'])} runs, campaign seed {camp.seed}. Every controller flew the same "
+             "draws. RMSE and max |e| are after the scenario's settling time; `diverged`: any |error| "
+             "above 1 m or 1 rad, or a non-finite state.", ""]
+    if len(names) == 1:
+        body, figures = _scenario_report(plt, out, cols, camp, names[0], "")
+        (out / "report.md").write_text("\n".join(lines + body) + "\n")
+        return figures
+    r = _namespace(plt, out, cols, camp)
+    lines += ["## Failure rate over all scenarios", ""] + _failure_section(r, "")[2:]
+    figures = {"failure": r.figures["failure"], "scenarios": {}}
+    for name in names:
+        keep = [i for i, s in enumerate(cols["scenario"]) if s == name]
+        sub = {k: [v[i] for i in keep] for k, v in cols.items()}
+        body, figures["scenarios"][name] = _scenario_report(plt, out, sub, camp, name, f"-{name}")
+        lines += [f"# Scenario `{name}`", ""] + [("#" + x if x.startswith("## ") else x) for x in body]
     (out / "report.md").write_text("\n".join(lines) + "\n")
-    return r.figures
+    return figures
+
+
+def _namespace(plt, out, cols, camp):
+    return SimpleNamespace(plt=plt, out=out, cols=cols, ctrl=np.array(cols["controller"]),
+                           labels=list(camp.controllers), div=np.array(cols["diverged"], dtype=bool),
+                           figures={"failure": {}, "rmse": {}, "sensitivity": {}, "claim": {}})
+
+
+def _scenario_report(plt, out, cols, camp, name: str, suffix: str) -> tuple[list[str], dict]:
+    """One scenario's sections (the rows of that scenario) and its figures."""
+    from gvac.campaign.fault_report import ablation_section, fault_section
+    r = _namespace(plt, out, cols, camp)
+    scen = camp.scenarios[name]
+    lines = [f"The `{name}` scenario: {scen.duration_s:g} s, physics {scen.physics_rate_hz:g} Hz, control "
+             f"{scen.control_rate_hz:g} Hz, settled after {scen.settle_after_s:g} s.", ""]
+    lines += (_failure_section(r, suffix) + _rmse_section(r, suffix) + _sensitivity_section(r, suffix)
+              + _claim_section(r, camp, suffix) + fault_section(r, suffix) + ablation_section(r, camp, suffix))
+    return lines, r.figures
 
 
 def _save(r, fig, name: str, dpi: int = 110) -> None:
@@ -135,7 +139,7 @@ def _column(r, name: str) -> np.ndarray:
     return np.array([np.nan if x is None else x for x in r.cols[name]], dtype=float)
 
 
-def _failure_section(r) -> list[str]:
+def _failure_section(r, suffix: str) -> list[str]:
     lines = ["## Failure rate", "", "| controller | diverged | runs | rate | 95 % Wilson interval |",
              "|---|---|---|---|---|"]
     fig, ax = r.plt.subplots(figsize=(max(4, 1.2 * len(r.labels)), 3))
@@ -149,11 +153,11 @@ def _failure_section(r) -> list[str]:
         ax.errorbar([i], [rate], yerr=[[max(0.0, rate - lo)], [max(0.0, hi - rate)]], fmt="o", capsize=4)
     ax.set_xticks(range(len(r.labels)), r.labels, rotation=30, ha="right")
     ax.set_ylabel("failure rate (95 % Wilson)")
-    _save(r, fig, "failure.png")
-    return lines + ["", "![failure rate](failure.png)", ""]
+    _save(r, fig, f"failure{suffix}.png")
+    return lines + ["", f"![failure rate](failure{suffix}.png)", ""]
 
 
-def _rmse_section(r) -> list[str]:
+def _rmse_section(r, suffix: str) -> list[str]:
     lines = ["## RMSE after settling (runs that did not diverge)", "",
              "| controller | channel | median | quartiles | p95 |", "|---|---|---|---|---|"]
     fig, axes = r.plt.subplots(1, 4, figsize=(14, 3.6))
@@ -170,11 +174,11 @@ def _rmse_section(r) -> list[str]:
         ax.set_xticks(range(1, len(r.labels) + 1), r.labels, rotation=30, ha="right")
         ax.set_yscale("log")
         ax.set_title(f"RMSE {ch} [{UNIT[ch]}]")
-    _save(r, fig, "rmse.png")
-    return lines + ["", "![RMSE distributions](rmse.png)", ""]
+    _save(r, fig, f"rmse{suffix}.png")
+    return lines + ["", f"![RMSE distributions](rmse{suffix}.png)", ""]
 
 
-def _sensitivity_section(r) -> list[str]:
+def _sensitivity_section(r, suffix: str) -> list[str]:
     params = dispersed_columns(r.cols)
     lines = ["## Sensitivity of RMSE to the dispersed parameters", "",
              "Spearman's rank correlation of each channel's RMSE with each parameter (runs that did "
@@ -200,11 +204,11 @@ def _sensitivity_section(r) -> list[str]:
             if not all(math.isnan(x) for x in rho):
                 lines.append(f"| {p} | {c} | " + " | ".join(_f(x, "+.2f") for x in rho) + " |")
     axes[0][0].legend(fontsize=7)
-    _save(r, fig, "sensitivity.png", dpi=55)
-    return lines + ["", "![sensitivity](sensitivity.png)", ""]
+    _save(r, fig, f"sensitivity{suffix}.png", dpi=55)
+    return lines + ["", f"![sensitivity](sensitivity{suffix}.png)", ""]
 
 
-def _claim_section(r, camp: Campaign) -> list[str]:
+def _claim_section(r, camp: Campaign, suffix: str) -> list[str]:
     lines = ["## Claim: function gains reject disturbances better than static gains", ""]
     if camp.claim is None:
         return lines + ["The campaign has no `tuned`/`static` pair (`claim:`).", ""]
@@ -228,5 +232,5 @@ def _claim_section(r, camp: Campaign) -> list[str]:
             ax.set_xscale("log")
             ax.axvline(1.0, color="k", lw=0.8)
         ax.set_title(f"gust peak ratio {ch}")
-    _save(r, fig, "claim.png")
-    return lines + ["", "![claim](claim.png)", ""]
+    _save(r, fig, f"claim{suffix}.png")
+    return lines + ["", f"![claim](claim{suffix}.png)", ""]

@@ -8,7 +8,7 @@ process, the client, writes DIR:
 
     DIR/campaign.json     what DIR holds: the campaign file's and the code's SHA-256
     DIR/chunks/*.parquet  one file per finished chunk (written whole, then renamed)
-    DIR/runs.parquet      every row, ordered by draw then controller
+    DIR/runs.parquet      every row, ordered by scenario, draw, then controller
     DIR/report.md, *.png  the report (``campaign_report``)
 
 A campaign stopped half-way resumes where it stopped: finished chunks are kept and skipped.
@@ -27,6 +27,7 @@ import numpy as np
 from flight_common.kernels import serial_kernels
 
 from gvac.sim.batch import metric_names, simulate_batch
+from gvac.campaign.fault_figures import FaultFigures
 from gvac.campaign.spec import Campaign, chunk_flights, load_campaign
 from gvac.common.config import ConfigError
 
@@ -46,18 +47,21 @@ def code_version() -> str:
     return h.hexdigest()
 
 
-def run_chunk(camp: Campaign, chunk: tuple[str, int, int]) -> dict:
-    """One Dask task: fly the chunk's draws for its controller; the rows as columns."""
-    label, a, b = chunk
-    flights, rows = chunk_flights(camp, label, a, b)
+def run_chunk(camp: Campaign, chunk: tuple[str, str, int, int]) -> dict:
+    """One Dask task: fly the chunk's draws of its scenario for its controller; the rows as
+    columns (with the per-fault figures of ``fault_figures`` if the scenario has faults)."""
+    scenario, label, a, b = chunk
+    flights, rows = chunk_flights(camp, label, a, b, scenario)
+    faults = FaultFigures(flights, camp.scenarios[scenario].settle_after_s)
     t0 = time.perf_counter()
     with serial_kernels():       # the workers are the parallelism (kernels.serial_kernels)
-        res = simulate_batch(flights)
+        res = simulate_batch(flights, observe=faults.observe if faults.names else None)
     wall = time.perf_counter() - t0
     cols = {k: [r.get(k) for r in rows] for k in rows[0]}
     for name in metric_names():
         v = res.metrics[name]
         cols[name] = [bool(x) for x in v] if v.dtype == bool else [float(x) for x in v]
+    cols.update(faults.columns())
     return {"columns": cols, "wall_time_s": wall, "vehicle_steps": len(flights) * res.physics_steps}
 
 
@@ -151,13 +155,15 @@ def run_campaign(path: str | Path, out: str | Path, *, scheduler: str | None = N
 
 
 def collect(out: Path, camp: Campaign):
-    """Every chunk's rows in one table, ordered by draw then controller: DIR/runs.parquet."""
+    """Every chunk's rows in one table, ordered by scenario, draw, controller: DIR/runs.parquet."""
     import pyarrow as pa
     import pyarrow.parquet as pq
     tables = [pq.read_table(_chunk_path(out, k)) for k in range(len(camp.chunks()))]
     t = pa.concat_tables(tables, promote_options="default")
     order = {c: i for i, c in enumerate(camp.controllers)}
-    key = np.array(t.column("draw").to_pylist()) * len(order) + np.array(
+    scen = {s: i for i, s in enumerate(camp.scenarios)}
+    key = (np.array([scen[s] for s in t.column("scenario").to_pylist()]) * camp.draws
+           + np.array(t.column("draw").to_pylist())) * len(order) + np.array(
         [order[c] for c in t.column("controller").to_pylist()])
     t = t.take(np.argsort(key, kind="stable"))
     pq.write_table(t, out / "runs.parquet")

@@ -12,7 +12,7 @@ Keys (a bad or unknown one is refused with the file and the key named):
     seed: 1                       # campaign seed (integer ≥ 0)
     draws: 12                     # number of draws; runs = draws × controllers
     chunk_size: 4                 # draws per Dask task (default 250)
-    scenario: gust                # preset name or path (and vehicle: default)
+    scenario: gust                # preset name or path, or a list of them (and vehicle: default)
     duration_s: 10                # optional: override the scenario's duration
     controllers: [tuned, static, pid]     # preset names or paths
     sweeps:                       # optional, over controller parameters (dotted YAML keys)
@@ -21,6 +21,11 @@ Keys (a bad or unknown one is refused with the file and the key named):
     dispersions:                  # each {dist: …, bounds}; see DISPERSIONS and DISTRIBUTIONS
       mass_scale: {dist: normal, mean: 1.0, std: 0.05, low: 0.85, high: 1.15}
     claim: {tuned: tuned, static: static}  # the pair of the gust-peak comparison
+    ablation: {base: tuned, variants: [no-adaptation]}   # paired changes variant − base
+
+With a list of scenarios every scenario flies every controller on the same draws (the same
+values of draw i in each); the faults' dispersions (``fault_spec.FAULT_DISPERSIONS``) set the
+fields of the scenarios' faults.
 """
 from __future__ import annotations
 
@@ -37,6 +42,9 @@ import gvac.common.config as config
 from gvac.sim.batch import Flight
 from gvac.common.config import ConfigError
 from gvac.common.scenario import ScenarioParams
+from gvac.campaign.dists import DISTRIBUTIONS, Dist, _fail, _number, parse_dist  # noqa: F401
+from gvac.campaign.fault_spec import (FAULT_DISPERSIONS, dispersed_faults, fault_draw_values,
+                                      parse_fault_dispersion)
 
 # name → (what it does, default value when not dispersed, integer?)
 DISPERSIONS = {
@@ -54,28 +62,8 @@ DISPERSIONS = {
 MINIMUM = {"mass_scale": (0.0, True), "inertia_scale": (0.0, True), "motor_time_constant_s": (0.0, True),
            "motor_thrust_max_n": (0.0, True), "gust_scale": (0.0, False), "turbulence_scale": (0.0, False),
            "noise_scale": (0.0, False), "latency_steps": (0, False)}    # (least value, excluded?)
-DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std", "low", "high"),
-                 "loguniform": ("low", "high"), "integers": ("low", "high"), "choice": ("values",)}
 TOP_KEYS = ("seed", "draws", "chunk_size", "scenario", "vehicle", "duration_s", "controllers",
-            "sweeps", "dispersions", "claim")
-
-
-@dataclass(frozen=True)
-class Dist:
-    kind: str
-    args: dict
-
-    def sample(self, rng: np.random.Generator, size: int | None = None):
-        a = self.args
-        if self.kind == "uniform":
-            return rng.uniform(a["low"], a["high"], size)
-        if self.kind == "normal":          # clipped to its bounds: the bounds show in the rows
-            return np.clip(rng.normal(a["mean"], a["std"], size), a["low"], a["high"])
-        if self.kind == "loguniform":
-            return np.exp(rng.uniform(math.log(a["low"]), math.log(a["high"]), size))
-        if self.kind == "integers":
-            return rng.integers(a["low"], a["high"], size, endpoint=True)
-        return rng.choice(np.asarray(a["values"]), size)
+            "sweeps", "dispersions", "claim", "ablation")
 
 
 @dataclass(frozen=True)
@@ -103,57 +91,13 @@ class Campaign:
     dispersions: dict = field(default_factory=dict)   # name → Dist
     claim: tuple[str, str] | None = None
     scenario_name: str = ""
+    scenarios: dict = field(default_factory=dict)     # name → ScenarioParams, in the file's order
+    ablation: tuple[str, tuple[str, ...]] | None = None   # (base, variants)
 
-    def chunks(self) -> list[tuple[str, int, int]]:
-        """(controller label, first draw, end draw) of every Dask task, in a fixed order."""
-        return [(c, a, min(a + self.chunk_size, self.draws))
+    def chunks(self) -> list[tuple[str, str, int, int]]:
+        """(scenario, controller label, first draw, end draw) of every Dask task, in a fixed order."""
+        return [(s, c, a, min(a + self.chunk_size, self.draws)) for s in self.scenarios
                 for c in self.controllers for a in range(0, self.draws, self.chunk_size)]
-
-
-def _fail(source, key, reason):
-    raise ConfigError(f"{source}: {key}: {reason}")
-
-
-def _number(source, key, v, integer=False, lo=None):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
-        _fail(source, key, f"expected {'an integer' if integer else 'a number'}, got {v!r}")
-    if not math.isfinite(v) or (lo is not None and v < lo):
-        _fail(source, key, f"must be a finite number ≥ {lo}, got {v!r}" if lo is not None else
-              f"must be finite, got {v!r}")
-    return v
-
-
-def parse_dist(source: str, key: str, d, integer: bool = False) -> Dist:
-    if not isinstance(d, dict):
-        _fail(source, key, f"expected a mapping with dist: one of {', '.join(DISTRIBUTIONS)}")
-    kind = d.get("dist")
-    if kind not in DISTRIBUTIONS:
-        _fail(source, f"{key}.dist", f"must be one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
-    if integer and kind not in ("integers", "choice"):
-        _fail(source, f"{key}.dist", f"an integer: must be integers or choice, got {kind!r}")
-    need = DISTRIBUTIONS[kind]
-    for k in d:
-        if k != "dist" and k not in need:
-            _fail(source, f"{key}.{k}", f"unknown key for dist {kind} (allowed: {', '.join(need)})")
-    for k in need:
-        if k not in d:
-            _fail(source, f"{key}.{k}", f"missing (dist {kind} needs {', '.join(need)})")
-    args = {}
-    if kind == "choice":
-        vals = d["values"]
-        if not isinstance(vals, list) or not vals:
-            _fail(source, f"{key}.values", "expected a non-empty list")
-        args["values"] = tuple(_number(source, f"{key}.values", v, integer) for v in vals)
-        return Dist(kind, args)
-    for k in need:
-        args[k] = _number(source, f"{key}.{k}", d[k], integer=integer or kind == "integers")
-    if args["low"] > args["high"]:
-        _fail(source, f"{key}.high", f"must be ≥ low ({args['low']}), got {args['high']}")
-    if kind == "normal" and args["std"] < 0:
-        _fail(source, f"{key}.std", f"must be ≥ 0, got {args['std']}")
-    if kind == "loguniform" and args["low"] <= 0:
-        _fail(source, f"{key}.low", f"must be > 0 for loguniform, got {args['low']}")
-    return Dist(kind, args)
 
 
 def _dotted(param: str, value) -> dict:
@@ -193,16 +137,39 @@ def load_campaign(path: str | Path) -> Campaign:
     draws = _number(src, "draws", data["draws"], integer=True, lo=1)
     chunk = _number(src, "chunk_size", data.get("chunk_size", 250), integer=True, lo=1)
     vehicle = config.load("vehicle", str(data.get("vehicle", "default")))
-    scen = _scenario(src, data)
+    scens = _scenarios(src, data)
     controllers = _controllers(src, data)
-    disp = _dispersions(src, data)
+    disp = _dispersions(src, data, min(s.duration_s for s in scens.values()))
     claim = _claim(src, data, controllers)
-    return Campaign(src, seed, draws, chunk, vehicle, scen, controllers, disp, claim, str(data["scenario"]))
+    first = next(iter(scens))
+    return Campaign(src, seed, draws, chunk, vehicle, scens[first], controllers, disp, claim, first,
+                    scens, _ablation(src, data, controllers))
 
 
-def _scenario(src: str, data: dict):
-    """The campaign's scenario, with its ``duration_s`` if the file sets one."""
-    scen = config.load("scenario", str(data["scenario"]))
+def _scenarios(src: str, data: dict) -> dict:
+    """name → scenario of the file's ``scenario`` (one name or a list)."""
+    names = data["scenario"] if isinstance(data["scenario"], list) else [data["scenario"]]
+    if not names or not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names):
+        _fail(src, "scenario", f"expected a scenario name or a list of distinct names, got {data['scenario']!r}")
+    return {n: _scenario(src, data, n) for n in names}
+
+
+def _ablation(src: str, data: dict, controllers: dict):
+    """(base, variants) of the ablation's paired comparison, or None."""
+    ab = data.get("ablation")
+    if ab is None:
+        return None
+    if not isinstance(ab, dict) or set(ab) != {"base", "variants"} or not isinstance(ab["variants"], list):
+        _fail(src, "ablation", "expected {base: CONTROLLER, variants: [CONTROLLER, …]}")
+    for k, c in [("base", ab["base"])] + [(f"variants[{i}]", c) for i, c in enumerate(ab["variants"])]:
+        if c not in controllers:
+            _fail(src, f"ablation.{k}", f"must be one of the controllers, got {c!r}")
+    return (ab["base"], tuple(ab["variants"]))
+
+
+def _scenario(src: str, data: dict, name: str):
+    """Scenario ``name``, with the file's ``duration_s`` if it sets one."""
+    scen = config.load("scenario", name)
     if "duration_s" in data:
         dur = _number(src, "duration_s", data["duration_s"], lo=0)
         if dur <= scen.settle_after_s:
@@ -256,11 +223,15 @@ def _add_sweep(src: str, i: int, sw, ctrls: list, controllers: dict) -> None:
     controllers[c] = (params, sweeps + (Sweep(c, p, dist=dist, index=i),))
 
 
-def _dispersions(src: str, data: dict) -> dict:
+def _dispersions(src: str, data: dict, duration_s: float) -> dict:
     disp = {}
     for k, d in (data.get("dispersions") or {}).items():
+        if k in FAULT_DISPERSIONS:
+            disp[k] = parse_fault_dispersion(src, k, d, duration_s)
+            continue
         if k not in DISPERSIONS:
-            _fail(src, f"dispersions.{k}", f"unknown dispersion (allowed: {', '.join(DISPERSIONS)})")
+            _fail(src, f"dispersions.{k}", "unknown dispersion (allowed: "
+                  f"{', '.join((*DISPERSIONS, *FAULT_DISPERSIONS))})")
         disp[k] = parse_dist(src, f"dispersions.{k}", d, integer=DISPERSIONS[k][2])
         lo = disp[k].args.get("low", min(disp[k].args.get("values", (0,))))
         least, open_ = MINIMUM.get(k, (-math.inf, False))
@@ -307,7 +278,7 @@ def draw_values(camp: Campaign, i: int) -> dict:
             out.update({f"{name}_{ax}": float(x) for ax, x in zip("xyz", val)})
         else:
             out[name] = val
-    return out
+    return {**out, **fault_draw_values(camp.seed, camp.dispersions, i)}
 
 
 def sweep_values(camp: Campaign, label: str, i: int) -> dict:
@@ -325,9 +296,10 @@ def _turn(f, angle: float):
     return (c * f[0] - s * f[1], s * f[0] + c * f[1], f[2])
 
 
-def dispersed_flight(camp: Campaign, params, values: dict) -> Flight:
-    """The flight of one draw (``draw_values``) with controller ``params``."""
-    scen, v0 = camp.scenario, camp.vehicle
+def dispersed_flight(camp: Campaign, params, values: dict, scenario: str | None = None) -> Flight:
+    """The flight of one draw (``draw_values``) in ``scenario`` (default: the first) with
+    controller ``params``."""
+    scen, v0 = camp.scenarios[scenario or camp.scenario_name], camp.vehicle
     g, ts, ang, tb = (values["gust_scale"], values["gust_time_shift_s"], values["gust_direction_rad"],
                       values["turbulence_scale"])
     dist = []
@@ -344,6 +316,7 @@ def dispersed_flight(camp: Campaign, params, values: dict) -> Flight:
     noise = dataclasses.replace(scen.noise, **{f.name: ns * getattr(scen.noise, f.name)
                                                for f in dataclasses.fields(scen.noise)})
     s = dataclasses.replace(scen, disturbances=tuple(dist), noise=noise, seed=values["seed"],
+                            faults=dispersed_faults(scen.faults, values),
                             latency_s=values["latency_steps"] / scen.control_rate_hz)
     mm = scen.mismatch
     inertia = tuple(a * values[f"inertia_scale_{ax}"] for a, ax in zip(mm.inertia_scale, "xyz"))
@@ -353,8 +326,11 @@ def dispersed_flight(camp: Campaign, params, values: dict) -> Flight:
     return Flight(v0, params, s, true_vehicle=true)
 
 
-def chunk_flights(camp: Campaign, label: str, a: int, b: int) -> tuple[list[Flight], list[dict]]:
-    """The flights of draws a..b−1 for one controller, and each draw's values (row columns)."""
+def chunk_flights(camp: Campaign, label: str, a: int, b: int,
+                  scenario: str | None = None) -> tuple[list[Flight], list[dict]]:
+    """The flights of draws a..b−1 of ``scenario`` (default: the first) for one controller,
+    and each draw's values (row columns)."""
+    scenario = scenario or camp.scenario_name
     params, sweeps = camp.controllers[label]
     base_name = sweeps[0].controller if sweeps else None
     flights, rows = [], []
@@ -365,6 +341,6 @@ def chunk_flights(camp: Campaign, label: str, a: int, b: int) -> tuple[list[Flig
         if sv:
             p = controller_variant(base_name, {sw.param: sv[sw.column] for sw in sweeps},
                                    camp.source, f"sweeps ({label})")
-        flights.append(dispersed_flight(camp, p, values))
-        rows.append({"draw": i, "controller": label, **values, **sv})
+        flights.append(dispersed_flight(camp, p, values, scenario))
+        rows.append({"draw": i, "scenario": scenario, "controller": label, **values, **sv})
     return flights, rows

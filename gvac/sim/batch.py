@@ -161,9 +161,10 @@ def _merge(groups, parts, n):
 
 
 def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
-                   exact: bool = False) -> BatchResult:
+                   exact: bool = False, observe=None) -> BatchResult:
     """Fly every flight to the end (torque output); figures per flight as ``bench`` names them.
-    ``exact``: see ``BatchGvac``."""
+    ``exact``: see ``BatchGvac``. ``observe(t, errs)``, if given, sees every control sample's
+    tracking errors on the true state (errs[0:4]: z, roll, pitch, yaw; (8, N), as the log's)."""
     flights = list(flights)
     scen = _shared(flights)
     n = len(flights)
@@ -202,6 +203,8 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
                 queue[j % depth, :4] = rotors
                 queue[j % depth, 4] = sat
                 errs = acc.observe(t, ref, plant, st)
+                if observe is not None:
+                    observe(t, errs)
                 for i in record:
                     logs[i].append(_log_row(i, t, ref, errs, cmd, st, plant.x))
             if same_delay:
