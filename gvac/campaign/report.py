@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -102,13 +103,19 @@ def write_report(table, camp: Campaign, out: Path) -> dict:
     r = _namespace(plt, out, cols, camp)
     lines += ["## Failure rate over all scenarios", ""] + _failure_section(r, "")[2:]
     figures = {"failure": r.figures["failure"], "scenarios": {}}
-    for name in names:
+    for j, name in enumerate(names):
         keep = [i for i, s in enumerate(cols["scenario"]) if s == name]
         sub = {k: [v[i] for i in keep] for k, v in cols.items()}
-        body, figures["scenarios"][name] = _scenario_report(plt, out, sub, camp, name, f"-{name}")
+        body, figures["scenarios"][name] = _scenario_report(plt, out, sub, camp, name, _suffix(names, j))
         lines += [f"# Scenario `{name}`", ""] + [("#" + x if x.startswith("## ") else x) for x in body]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return figures
+
+
+def _suffix(names: list[str], j: int) -> str:
+    """``-NAME`` for scenario j's figures: a path's stem, its place added if two stems agree."""
+    stems = [re.sub(r"[^A-Za-z0-9_.-]", "_", Path(n).stem) for n in names]
+    return f"-{stems[j]}" if stems.count(stems[j]) == 1 else f"-{j}-{stems[j]}"
 
 
 def _namespace(plt, out, cols, camp):
@@ -172,7 +179,8 @@ def _rmse_section(r, suffix: str) -> list[str]:
             lines.append(f"| {c} | {ch} [{UNIT[ch]}] | {_f(q[1])} | {_f(q[0])} – {_f(q[2])} | {_f(q[3])} |")
         ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
         ax.set_xticks(range(1, len(r.labels) + 1), r.labels, rotation=30, ha="right")
-        ax.set_yscale("log")
+        if any((d > 0).any() for d in data):     # a noise-free hover's attitude RMSE is 0
+            ax.set_yscale("log")
         ax.set_title(f"RMSE {ch} [{UNIT[ch]}]")
     _save(r, fig, f"rmse{suffix}.png")
     return lines + ["", f"![RMSE distributions](rmse{suffix}.png)", ""]
@@ -197,7 +205,8 @@ def _sensitivity_section(r, suffix: str) -> list[str]:
                 v = _column(r, f"rmse_{ch}")
                 rho.append(spearman(pv[m], v[m]))
                 axes[row][j].scatter(pv[m], v[m], s=2, label=c, rasterized=True)
-                axes[row][j].set_yscale("log")
+                if (v[m] > 0).any():
+                    axes[row][j].set_yscale("log")
                 axes[row][j].set_xlabel(p)
                 axes[row][j].set_ylabel(f"RMSE {ch}")
             r.figures["sensitivity"][(p, c)] = rho
