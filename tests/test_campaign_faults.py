@@ -219,6 +219,11 @@ def test_a_tiny_faults_campaign_reports_the_faults_and_the_ablation(tmp_path):
         g = loe["faults"][("rotor_loe", c, "roll")]
         assert g["runs"] == 3 and g["peak"][1] > 0.0        # a weaker rotor tilts the vehicle
         assert figs["failure"][c][1] == 9           # 3 draws × 3 scenarios
+    assert "rotor" in loe and "rotor" not in pay            # the k table where a rotor fails
+    vals = [draw_values(camp, i) for i in range(3)]          # hover feasible: k · 8 N ≥ m g / 4
+    feasible = sum(v["fault_effectiveness"] * 8.0 >= 1.79 * v["mass_scale"] * 9.8 / 4 for v in vals)
+    d, n, lo, hi = loe["rotor"][("tuned", "k·T_max ≥ m g/4")]
+    assert n == feasible and (n == 0 or lo <= d / n <= hi)
     n, med, lo, hi, base = loe["ablation"][("no-adaptation", "rotor_loe peak", "z")]
     assert n == 3 and lo <= med <= hi and base > 0
     for text in ("## Failure rate over all scenarios", "### Faults: peak error after the fault",

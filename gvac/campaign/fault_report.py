@@ -144,3 +144,48 @@ def ablation_section(r, camp, suffix: str) -> list[str]:
     div = np.array(r.cols["diverged"], dtype=bool)
     lines += ["", "Diverged runs: " + ", ".join(f"`{c}` {int(div[r.ctrl == c].sum())}" for c in (base, *variants)), ""]
     return lines
+
+
+def _margin(cols: dict, camp) -> np.ndarray:
+    """k·T_max / (m g / 4) per row: above 1, the weak rotor can carry its quarter of the weight
+    (in hover each rotor of an X quad must give m g / 4 for the torques, yaw among them, to
+    balance: below 1 yaw cannot be held by any controller)."""
+    v = camp.vehicle
+    k = np.array(cols["fault_effectiveness"], dtype=float)
+    t_max = np.array(cols["motor_thrust_max_n"], dtype=float)
+    mass = v.mass_kg * camp.scenario.mismatch.mass_scale * np.array(cols["mass_scale"], dtype=float)
+    return k * t_max / (mass * v.gravity_mps2 / 4.0)
+
+
+def rotor_section(r, camp) -> list[str]:
+    """Failure rate by the weak rotor's k, and on the draws where hover stays feasible."""
+    from gvac.campaign.stats import wilson_interval
+    if "fault_effectiveness" not in r.cols or "rotor_loe" not in event_names(r.cols):
+        return []
+    k = np.array(r.cols["fault_effectiveness"], dtype=float)
+    margin = _margin(r.cols, camp)
+    bins = np.round(np.arange(math.floor(k.min() * 10) / 10, 1.0001, 0.1), 10)
+    heads = [f"k ∈ [{a:g}, {b:g})" for a, b in zip(bins, bins[1:])] + ["k·T_max ≥ m g/4", "k·T_max ≥ 1.1 m g/4"]
+    masks = [(k >= a) & ((k < b) if b < 1.0 else (k <= b)) for a, b in zip(bins, bins[1:])] + [margin >= 1.0, margin >= 1.1]
+    lines = ["## Failure rate by the weak rotor's effectiveness", "",
+             "Diverged / runs [95 % Wilson interval] per band of k, and on the draws where the weak "
+             "rotor can still give its quarter of the (dispersed) weight (k·T_max ≥ m g/4; with 10 % "
+             "to spare): below that no thrust split balances roll, pitch and yaw at once, and yaw runs "
+             "away whatever the controller.", "",
+             "| controller | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+    r.figures["rotor"] = {}
+    for c in r.labels:
+        cells = []
+        for h, m in zip(heads, masks):
+            sel = (r.ctrl == c) & m
+            d, n = int(r.div[sel].sum()), int(sel.sum())
+            lo, hi = wilson_interval(d, n)
+            r.figures["rotor"][(c, h)] = (d, n, lo, hi)
+            cells.append(f"{d}/{n} [{_f(lo, '.2%')}, {_f(hi, '.2%')}]")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    yaw_only = r.div & np.all([np.array(r.cols[f"max_abs_after_settle_{ch}"], dtype=float) <= 1.0
+                               for ch in ("z", "roll", "pitch")], axis=0)
+    lines += ["", "Of the diverged runs, those whose altitude stayed within 1 m and roll and pitch within "
+              "1 rad after settling (yaw alone ran away): " + ", ".join(
+                  f"`{c}` {int(yaw_only[r.ctrl == c].sum())}/{int(r.div[r.ctrl == c].sum())}" for c in r.labels), ""]
+    return lines

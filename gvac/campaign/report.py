@@ -126,13 +126,14 @@ def _namespace(plt, out, cols, camp):
 
 def _scenario_report(plt, out, cols, camp, name: str, suffix: str) -> tuple[list[str], dict]:
     """One scenario's sections (the rows of that scenario) and its figures."""
-    from gvac.campaign.fault_report import ablation_section, fault_section
+    from gvac.campaign.fault_report import ablation_section, fault_section, rotor_section
     r = _namespace(plt, out, cols, camp)
     scen = camp.scenarios[name]
     lines = [f"The `{name}` scenario: {scen.duration_s:g} s, physics {scen.physics_rate_hz:g} Hz, control "
              f"{scen.control_rate_hz:g} Hz, settled after {scen.settle_after_s:g} s.", ""]
     lines += (_failure_section(r, suffix) + _rmse_section(r, suffix) + _sensitivity_section(r, suffix)
-              + _claim_section(r, camp, suffix) + fault_section(r, suffix) + ablation_section(r, camp, suffix))
+              + _claim_section(r, camp, suffix) + fault_section(r, suffix) + rotor_section(r, camp)
+              + ablation_section(r, camp, suffix))
     return lines, r.figures
 
 
