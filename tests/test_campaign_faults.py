@@ -253,3 +253,15 @@ def test_a_tiny_faults_campaign_on_a_local_cluster_gives_the_in_process_rows(tmp
             assert v == mine[key][k] or (v != v and mine[key][k] != mine[key][k]), (key, k)
     assert "fault:rotor_loe:recovery_roll" in row and FAULT_DISPERSIONS.keys() <= row.keys()
     assert "### Faults: peak error after the fault" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_the_ablation_pairs_draws_within_the_limits_after_settling():
+    from gvac.campaign.fault_report import ablation_figures, settled_within_limits
+    cols = {"controller": ["tuned", "x"] * 3, "draw": [0, 0, 1, 1, 2, 2], "diverged": [False, True] * 3,
+            "peak_disturbed_z": [None] * 6}
+    for ch in CH:
+        cols[f"max_abs_after_settle_{ch}"] = [0.1, 0.2, 0.1, 1.5 if ch == "yaw" else 0.2, 0.1, math.nan]
+        cols[f"rmse_{ch}"] = [1.0, 1.5, 2.0, 9.0, 3.0, 9.0]
+    assert settled_within_limits(cols).tolist() == [True, True, True, False, True, False]
+    n, med, lo, hi, base = ablation_figures(cols, "tuned", ["x"], seed=1)[("x", "rmse", "z")]
+    assert (n, med, lo, hi, base) == (1, 0.5, 0.5, 0.5, 2.0)   # draw 0 only; base median of 1, 2, 3

@@ -6,7 +6,8 @@
   infinite peak, and the runs that never recovered are counted (their recovery is ``inf``: a
   quantile that falls among them reads ∞).
 - Ablation: per variant (the base with one mechanism off), per draw the variant's figure minus
-  the base's on the same draw (draws where neither diverged), for the gust peak (if the
+  the base's on the same draw (draws where both stayed within the divergence limits after
+  settling, where the figures are taken: a yaw overshoot of the take-off does not void them), for the gust peak (if the
   scenario has gusts), each fault's peak and the RMSE; the median difference with a 95 %
   percentile-bootstrap interval (2000 resamples, ``default_rng((seed, 20))``). Above 0: with the
   mechanism off the error is larger, i.e. the mechanism buys that much.
@@ -100,7 +101,7 @@ def _save(r, fig, name: str) -> None:
 def ablation_figures(cols: dict, base: str, variants, seed: int) -> dict:
     """(variant, figure, channel) → (draws, median change, lower, upper, base median)."""
     ctrl, draw = np.array(cols["controller"]), np.array(cols["draw"])
-    div = np.array(cols["diverged"], dtype=bool)
+    div = ~settled_within_limits(cols)
     gust = np.array([math.nan if x is None else x for x in cols["peak_disturbed_z"]], dtype=float)
     keys = ([("gust peak", "peak_disturbed_{ch}")] if np.isfinite(gust).any() else []) + [
         (f"{ev} peak", f"fault:{ev}:peak_{{ch}}") for ev in event_names(cols)] + [("rmse", "rmse_{ch}")]
@@ -119,6 +120,16 @@ def ablation_figures(cols: dict, base: str, variants, seed: int) -> dict:
     return out
 
 
+def settled_within_limits(cols: dict) -> np.ndarray:
+    """Per row: every error finite and within the divergence limits (1 m, 1 rad) after settling,
+    where every figure of the ablation is taken (a transient before it does not void them)."""
+    ok = np.ones(len(cols["controller"]), dtype=bool)
+    for ch in CHANNELS:
+        v = np.array([math.nan if x is None else x for x in cols[f"max_abs_after_settle_{ch}"]], dtype=float)
+        ok &= v <= 1.0          # NaN (a non-finite state) fails
+    return ok
+
+
 def _verdict(n, lo, hi) -> str:
     if n == 0:
         return "no pair"
@@ -133,7 +144,8 @@ def ablation_section(r, camp, suffix: str) -> list[str]:
     r.figures["ablation"] = figs
     lines = ["## Ablation: what each mechanism buys", "",
              f"Per draw, the figure of the variant (one mechanism off) minus that of `{base}` on the "
-             "same draw (draws where neither diverged); median change with a 95 % bootstrap "
+             "same draw (draws where both stayed within 1 m and 1 rad after settling, where the "
+             "figures are taken); median change with a 95 % bootstrap "
              f"interval, and as a share of `{base}`'s median. Above 0: without the mechanism the error "
              "is larger.", "", "| variant | figure | channel | draws | median change | 95 % interval | "
              f"× `{base}` median | verdict |", "|---|---|---|---|---|---|---|---|"]
@@ -141,8 +153,9 @@ def ablation_section(r, camp, suffix: str) -> list[str]:
         rel = med / bm if bm and math.isfinite(bm) and bm > 0 else math.nan
         lines.append(f"| {var} | {fig_name} | {ch} [{UNIT[ch]}] | {n} | {_f(med, '+.3g')} | "
                      f"[{_f(lo, '+.3g')}, {_f(hi, '+.3g')}] | {_f(rel, '+.1%')} | {_verdict(n, lo, hi)} |")
-    div = np.array(r.cols["diverged"], dtype=bool)
-    lines += ["", "Diverged runs: " + ", ".join(f"`{c}` {int(div[r.ctrl == c].sum())}" for c in (base, *variants)), ""]
+    late = ~settled_within_limits(r.cols)
+    lines += ["", "Diverged runs (whole run) / of them after settling: " + ", ".join(
+        f"`{c}` {int(r.div[r.ctrl == c].sum())} / {int(late[r.ctrl == c].sum())}" for c in (base, *variants)), ""]
     return lines
 
 
