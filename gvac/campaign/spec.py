@@ -147,11 +147,15 @@ def load_campaign(path: str | Path) -> Campaign:
 
 
 def _scenarios(src: str, data: dict) -> dict:
-    """name → scenario of the file's ``scenario`` (one name or a list)."""
+    """label → scenario of the file's ``scenario`` (one name or a list); a preset's label is its
+    name, a file's its stem (the rows' ``scenario`` column: not where the file lies)."""
     names = data["scenario"] if isinstance(data["scenario"], list) else [data["scenario"]]
-    if not names or not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names):
-        _fail(src, "scenario", f"expected a scenario name or a list of distinct names, got {data['scenario']!r}")
-    return {n: _scenario(src, data, n) for n in names}
+    if not names or not all(isinstance(n, str) and n for n in names):
+        _fail(src, "scenario", f"expected a scenario name or a list of names, got {data['scenario']!r}")
+    labels = [Path(n).stem if n.endswith((".yaml", ".yml")) else n for n in names]
+    if len(set(labels)) != len(labels):
+        _fail(src, "scenario", f"two scenarios have one name ({', '.join(labels)}): the rows could not tell them apart")
+    return {lab: _scenario(src, data, n) for lab, n in zip(labels, names)}
 
 
 def _ablation(src: str, data: dict, controllers: dict):
