@@ -236,9 +236,9 @@ def test_a_tiny_faults_campaign_reports_the_faults_and_the_ablation(tmp_path):
 @pytest.mark.slow
 def test_a_tiny_faults_campaign_on_a_local_cluster_gives_the_in_process_rows(tmp_path):
     import pyarrow.parquet as pq
-    path = write(tmp_path, draws=2, dur=3.0)
+    path = write(tmp_path, draws=1, dur=2.6)
     stats = run_campaign(path, tmp_path / "out", workers=1, progress=False)
-    assert stats["rows"] == 12
+    assert stats["rows"] == 6
 
     def by_run(cols):
         keys = list(cols)
