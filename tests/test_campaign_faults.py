@@ -265,3 +265,16 @@ def test_the_ablation_pairs_draws_within_the_limits_after_settling():
     assert settled_within_limits(cols).tolist() == [True, True, True, False, True, False]
     n, med, lo, hi, base = ablation_figures(cols, "tuned", ["x"], seed=1)[("x", "rmse", "z")]
     assert (n, med, lo, hi, base) == (1, 0.5, 0.5, 0.5, 2.0)   # draw 0 only; base median of 1, 2, 3
+
+
+def test_the_shipped_fault_and_ablation_campaigns_load_as_the_issue_asks():
+    faults = load_campaign("config/campaign/faults.yaml")
+    assert faults.draws >= 1000 and list(faults.controllers) == ["tuned", "tuned-ff", "static", "pid", "geometric"]
+    assert list(faults.scenarios) == ["rotor-loe", "payload", "battery"]
+    assert faults.dispersions["fault_effectiveness"].args == {"low": 0.5, "high": 1.0}
+    assert faults.dispersions["payload_mass_scale"].args == {"low": 0.6, "high": 1.4}      # ±40 %
+    abl = load_campaign("config/campaign/ablation.yaml")
+    assert abl.draws >= 1000 and list(abl.scenarios) == ["gust", "rotor-loe", "payload", "battery"]
+    assert abl.ablation == ("tuned", ("no-function-gains", "no-adaptation", "no-compensation"))
+    for camp in (faults, abl):                      # the fault draws are the same in both files' kind
+        assert set(FAULT_DISPERSIONS) <= set(camp.dispersions)
