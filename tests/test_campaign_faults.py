@@ -276,5 +276,5 @@ def test_the_shipped_fault_and_ablation_campaigns_load_as_the_issue_asks():
     abl = load_campaign("config/campaign/ablation.yaml")
     assert abl.draws >= 1000 and list(abl.scenarios) == ["gust", "rotor-loe", "payload", "battery"]
     assert abl.ablation == ("tuned", ("no-function-gains", "no-adaptation", "no-compensation"))
-    for camp in (faults, abl):                      # the fault draws are the same in both files' kind
+    for camp in (faults, abl):                      # both disperse every fault field
         assert set(FAULT_DISPERSIONS) <= set(camp.dispersions)
