@@ -1,4 +1,4 @@
-"""Dispersions of the faults a campaign's scenarios declare (issue 20, docs/campaigns.md).
+"""Dispersions of the faults a campaign's scenarios declare (issue 20, docs/campaign.md).
 
 A fault dispersion sets one field of the scenario's faults of its kind, per draw; a scenario
 without a fault of that kind is flown as declared (so one campaign can disperse the rotor of
