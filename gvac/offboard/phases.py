@@ -295,7 +295,16 @@ class PhaseHandlers(StopHandlers):
             self.machine.fire(Event.TIMEOUT, f"not disarmed {self.opt.land_timeout_s:.0f} s after NAV_LAND")
 
     def sample_safety_land(self, state) -> None:
-        """Nothing is sent: the autopilot's land (or, without its ACK, its offboard-loss failsafe)."""
+        """Nothing is sent but a forced disarm: the autopilot's land (or, without its ACK, its
+        offboard-loss failsafe), unless the vehicle goes on to tumble, turn over or fall
+        spinning (``ControlWatch.uncontrolled``), which a land does not bring down."""
+        if self.control_watch.kill:
+            return
+        why = self.control_watch.uncontrolled(state)
+        if why is not None and self.control_watch.kill:
+            self.cmds.clear()
+            self.cmds.add(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0.0, FORCE_MAGIC], "forced disarm"))
+            self.say(f"[offboard] {why}: forced a disarm")
 
     def _start_law(self, state) -> None:
         self.t_start = state.time_s
@@ -350,7 +359,8 @@ class PhaseHandlers(StopHandlers):
         ask the autopilot to land with its own controller (not a termination: it may still fly)."""
         if self.machine.phase is Phase.STOPPING:
             return                     # the guard holds the last good one until the answer
-        if self.control_watch.kill:    # nobody can fly it: a forced disarm (both autopilots' way)
+        if self.control_watch.kill:    # nobody can fly it: a forced disarm (both autopilots' way),
+            self.cmds.clear()          # before anything in flight (a land's ACK is then not its)
             self.cmds.add(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0.0, FORCE_MAGIC], "forced disarm"))
             self.machine.fire(Event.LAW_DEAD, f"{why}: stopped flying it; forced a disarm")
             return

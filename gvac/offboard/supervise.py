@@ -163,12 +163,17 @@ REACH_PATH_S = 10.0         # a path not reached (within LOST_POSITION_M) in thi
 
 
 # The vehicle's own state, not its error, tells one nobody can fly (a rotor off: docs/faults.md).
-# Measured in process (body rates from the logged attitude): legitimate flights stay below
-# 5.12 rad/s and 1.84 rad of tilt (`pid` on `aggressive`, the worst; `tuned` 2.74 rad/s, 1.08 rad);
-# motor 1 off on `hover` passes 8 rad/s 0.9 s (tuned), 1.6 s (pid) and 2.2 s (tuned-rates) after it.
-UNCONTROLLED_RATE_RADPS = 8.0    # the body rate's magnitude beyond this …
+# Measured in process (body rates from the logged attitude, v_down from the log): legitimate
+# flights stay below 5.12 rad/s of body rate, 4.75 of roll-pitch rate, 1.84 rad of tilt and
+# 2.17 m/s of descent (`pid` on `aggressive`, the worst; `tuned` 2.74 rad/s, 1.08 rad, 1.33 m/s).
+# Motor 1 off on `hover`: roll-pitch rates to 28.5 rad/s (`tuned`), or, where the law levels it,
+# a yaw spin to 11.5 rad/s with roll-pitch rates ≤ 6.6 (`pid`, `tuned-rates`), falling at 3.4–3.9 m/s.
+UNCONTROLLED_RATE_RADPS = 8.0    # a tumble: roll-pitch rate beyond this …
 UNCONTROLLED_TILT_RAD = 2.1      # … or the thrust axis this far from up (120°) …
-UNCONTROLLED_FOR_S = 0.2         # … for this long of telemetry: nobody flies it (force a disarm)
+UNCONTROLLED_FALL_MPS = 2.5      # … or any body rate beyond the limit while falling faster than this …
+UNCONTROLLED_FOR_S = 0.2         # … for this long of telemetry: nobody flies it (force a disarm).
+# A spin beyond the limit without these (a yaw the law cannot hold, in the air or on the ground
+# it fell to) asks the autopilot to land: a vehicle that still flies is not dropped.
 FORCE_MAGIC = 21196.0            # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm in flight (PX4, ArduPilot)
 
 
@@ -176,8 +181,8 @@ class ControlWatch:
     """``lost(t, attitude_err, position_err)``: why the law has lost the vehicle (an error beyond
     its limit for ``for_s``), or None. The limits are far beyond any error of a flight the law
     flies (mm on the path presets); the attitude limit is off unless given (see LOST_ATTITUDE_RAD).
-    ``uncontrolled(state)``: why the vehicle itself is beyond control (its body rate or tilt
-    beyond UNCONTROLLED_*), or None; once it says so ``kill`` is True: a land would not land it."""
+    ``uncontrolled(state)``: why the vehicle itself is beyond control (its rates or tilt beyond
+    UNCONTROLLED_*), or None; ``kill`` True when a land would not land it (see there)."""
 
     def __init__(self, attitude_rad: float = LOST_ATTITUDE_RAD, position_m: float = LOST_POSITION_M,
                  for_s: float = LOST_FOR_S, reach_s: float = REACH_PATH_S,
@@ -211,21 +216,29 @@ class ControlWatch:
             return None
         return "; ".join(why) + f" for {self.for_s:g} s"
 
-
     def uncontrolled(self, state) -> str | None:
-        w = math.sqrt(sum(a * a for a in state.omega_frd_radps))
+        """Why the vehicle itself is beyond control for ``uncontrolled_for_s``, or None. ``kill``
+        is set when it tumbles, is turned over or falls spinning (a land cannot help); a spin
+        alone (no tumble, not turned over, not falling) is judged too, but leaves ``kill``
+        False: land it. A sample
+        that is not finite is not judged (the state assembler's and the stale watch's part)."""
+        p, q, r = state.omega_frd_radps
         qw, qx, qy, qz = state.q_ned_frd
         tilt = math.acos(min(max(1.0 - 2.0 * (qx * qx + qy * qy), -1.0), 1.0))     # body z from down
-        if w <= self.rate_radps and tilt <= self.tilt_rad:      # NaN: beyond
+        w, tumble, v_down = math.sqrt(p * p + q * q + r * r), math.hypot(p, q), state.v_ned_mps[2]
+        if not all(math.isfinite(x) for x in (w, tilt, v_down)) or w <= self.rate_radps and tilt <= self.tilt_rad:
             self.wild_since = None
             return None
         t = state.time_s
         self.wild_since = t if self.wild_since is None else self.wild_since
         if t - self.wild_since < self.uncontrolled_for_s - 1e-9:
             return None
-        self.kill = True
-        return (f"the vehicle is beyond control: body rate {w:.1f} rad/s (limit {self.rate_radps:g}), tilt "
-                f"{tilt:.2f} rad (limit {self.tilt_rad:g}) for {self.uncontrolled_for_s:g} s")
+        self.kill = (tumble > self.rate_radps or tilt > self.tilt_rad
+                     or (w > self.rate_radps and v_down > UNCONTROLLED_FALL_MPS))
+        how = "" if self.kill else " (not tumbling, turned over or falling: a spin the law cannot stop)"
+        return (f"the vehicle is beyond control{how}: body rate {w:.1f} rad/s (roll-pitch {tumble:.1f}, limit "
+                f"{self.rate_radps:g}), tilt {tilt:.2f} rad (limit {self.tilt_rad:g}), descending at {v_down:.1f} m/s "
+                f"for {self.uncontrolled_for_s:g} s")
 
 
 def control_errors(state, ref, path_ref) -> tuple[float, float | None]:
