@@ -21,7 +21,7 @@ from gvac.offboard.machine import Event, Phase
 from gvac.offboard.start import OffboardError
 from gvac.offboard.stop import ARMED as _ARMED, StopHandlers
 from gvac.offboard.sources import EXIT_SECOND_SOURCE
-from gvac.offboard.supervise import FORCE_MAGIC, control_errors, needed_rate_hz
+from gvac.offboard.supervise import control_errors, needed_rate_hz
 from gvac.offboard.mission_flight import take_mission
 from gvac.offboard.takeover import EXIT_REFUSED
 
@@ -294,18 +294,6 @@ class PhaseHandlers(StopHandlers):
         if state.time_s - self.t_land > self.opt.land_timeout_s:
             self.machine.fire(Event.TIMEOUT, f"not disarmed {self.opt.land_timeout_s:.0f} s after NAV_LAND")
 
-    def sample_safety_land(self, state) -> None:
-        """Nothing is sent but a forced disarm: the autopilot's land (or, without its ACK, its
-        offboard-loss failsafe), unless the vehicle goes on to tumble, turn over or fall
-        spinning (``ControlWatch.uncontrolled``), which a land does not bring down."""
-        if self.control_watch.kill:
-            return
-        why = self.control_watch.uncontrolled(state)
-        if why is not None and self.control_watch.kill:
-            self.cmds.clear()
-            self.cmds.add(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0.0, FORCE_MAGIC], "forced disarm"))
-            self.say(f"[offboard] {why}: forced a disarm")
-
     def _start_law(self, state) -> None:
         self.t_start = state.time_s
         self.rows = RowLog(self.opt.log_csv)        # a flight: its log from here
@@ -359,9 +347,8 @@ class PhaseHandlers(StopHandlers):
         ask the autopilot to land with its own controller (not a termination: it may still fly)."""
         if self.machine.phase is Phase.STOPPING:
             return                     # the guard holds the last good one until the answer
-        if self.control_watch.kill:    # nobody can fly it: a forced disarm (both autopilots' way),
-            self.cmds.clear()          # before anything in flight (a land's ACK is then not its)
-            self.cmds.add(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0.0, FORCE_MAGIC], "forced disarm"))
+        if self.control_watch.kill:    # nobody can fly it: a forced disarm (both autopilots' way)
+            self._force_disarm()
             self.machine.fire(Event.LAW_DEAD, f"{why}: stopped flying it; forced a disarm")
             return
         if self.cmds.idle:             # in LAND_REQUESTED the land is in flight already
@@ -396,7 +383,7 @@ class PhaseHandlers(StopHandlers):
                  Phase.MODE_REQUESTED: sample_waiting_ack, Phase.ARMING: sample_waiting_ack,
                  Phase.TAKEOFF_REQUESTED: sample_takeoff, Phase.CLIMBING: sample_takeoff,
                  Phase.FLYING: sample_flying, Phase.LAND_REQUESTED: sample_land_requested,
-                 Phase.LANDING: sample_landing, Phase.SAFETY_LAND: sample_safety_land,
+                 Phase.LANDING: sample_landing, Phase.SAFETY_LAND: StopHandlers.sample_safety_land,
                  Phase.STOPPING: StopHandlers.sample_stopping}
     ON_ACCEPTED = {Phase.MODE_REQUESTED: accepted_mode, Phase.ARMING: accepted_arm,
                    Phase.TAKEOFF_REQUESTED: accepted_takeoff, Phase.LAND_REQUESTED: accepted_land,

@@ -2,12 +2,17 @@
 autopilot is asked for what ``--on-stop`` says (land, hold, none), its answer is reported and
 the process exits 128 + the signal's number (130, 143) with the part flown; before or after the
 flight, it stops at once. The signal handler only calls ``OffboardNode.request_stop``: the
-machine takes the signal at its next turn."""
+machine takes the signal at its next turn. And the stop the vehicle forces: in SAFETY_LAND, a
+vehicle beyond control is disarmed by force (``ControlWatch.uncontrolled``)."""
 from __future__ import annotations
 
 import signal
 
+from mavlink_bridge.link import mavlink2 as mavlink
+
+from gvac.offboard.commands import PendingCommand
 from gvac.offboard.machine import Event, Phase
+from gvac.offboard.supervise import FORCE_MAGIC
 
 ARMED = (Phase.TAKEOFF_REQUESTED, Phase.CLIMBING, Phase.FLYING, Phase.LAND_REQUESTED)
 
@@ -68,3 +73,16 @@ class StopHandlers:
         """The law goes on (not logged) until the autopilot takes over; nothing before it flew."""
         if self.t_start is not None:
             self._fly(state, state.time_s - self.t_start, False)
+
+    def sample_safety_land(self, state) -> None:
+        """The autopilot's land (or, without its ACK, its offboard-loss failsafe); a forced disarm
+        if the vehicle goes on to tumble, turn over or fall spinning (a land cannot help)."""
+        why = None if self.control_watch.kill else self.control_watch.uncontrolled(state)
+        if why is not None and self.control_watch.kill:
+            self._force_disarm()
+            self.say(f"[offboard] {why}: forced a disarm")
+
+    def _force_disarm(self) -> None:
+        """Before anything in flight (a land's ACK is then not the disarm's)."""
+        self.cmds.clear()
+        self.cmds.add(PendingCommand(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0.0, FORCE_MAGIC], "forced disarm"))
