@@ -119,6 +119,25 @@ def test_fence_items_belong_in_a_fence_and_a_polygon_needs_three_vertices():
     assert len(download(proto, w, fence)) == 4 and proto.mission() == []
 
 
+def test_an_item_not_finite_is_refused_by_name_and_the_mission_before_stays():
+    """MISSION_ITEM's float degrees NaN or infinite: INVALID_PARAM5_X / _PARAM6_Y (no crash: they
+    have no int form); a fence polygon's vertex count NaN: "too few vertices"."""
+    w, proto = Wire(), MissionProtocol(PX4_RULES)
+    upload(proto, w, items(1))
+    for x, y, want in ((float("nan"), 8.5, M.MAV_MISSION_INVALID_PARAM5_X),
+                       (47.4, float("inf"), M.MAV_MISSION_INVALID_PARAM6_Y)):
+        proto.handle(w, w.frame(w.client.mission_count_encode(1, 1, 1, 0)), 0.0)
+        assert w.take()[0].get_type() == "MISSION_REQUEST_INT"
+        proto.handle(w, w.frame(w.client.mission_item_encode(1, 1, 0, REL, M.MAV_CMD_NAV_WAYPOINT, 0, 1,
+                                                             0, 0, 0, 0, x, y, 5.0)), 0.0)
+        (ack,) = w.take()
+        assert ack.get_type() == "MISSION_ACK" and ack.type == want and proto.upload is None
+    assert len(download(proto, w)) == 3
+    vertex = (M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, (float("nan"), 0, 0, 0),
+              HOME[0], HOME[1], 0.0)
+    assert upload(proto, w, [vertex] * 3, mission_type=M.MAV_MISSION_TYPE_FENCE) == M.MAV_MISSION_ERROR
+
+
 def test_counts_clears_and_sequences_out_of_range():
     w, proto = Wire(), MissionProtocol(PX4_RULES)
     proto.handle(w, w.frame(w.client.mission_count_encode(1, 1, 501, 0)), 0.0)

@@ -29,6 +29,8 @@ arming resets home, a difference no client here relies on), and a mission starts
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 from flight_common.types import MissionItem
@@ -85,13 +87,24 @@ def check_item(item: MissionItem, mission_type: int) -> int:
     if item.command in wrong:
         return M.MAV_MISSION_ERROR
     if item.command in (M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION) \
-            and int(item.params[0] + 0.5) < 3:
+            and not item.params[0] >= 2.5:          # NaN too
         return M.MAV_MISSION_ERROR          # "Fence: too few vertices"
     return M.MAV_MISSION_ACCEPTED
 
 
+def position_invalid(msg) -> int | None:
+    """MISSION_ITEM's float degrees not finite: the MAV_MISSION_INVALID_PARAM5_X / _PARAM6_Y to
+    answer (they have no int form; MISSION_ITEM_INT's are integers)."""
+    if msg.get_type() != "MISSION_ITEM" or msg.frame not in GLOBAL_FRAMES:
+        return None
+    if not math.isfinite(msg.x):
+        return M.MAV_MISSION_INVALID_PARAM5_X
+    return None if math.isfinite(msg.y) else M.MAV_MISSION_INVALID_PARAM6_Y
+
+
 def item_of(msg) -> MissionItem:
-    """MISSION_ITEM_INT, or MISSION_ITEM (degrees as floats, turned into the int form)."""
+    """MISSION_ITEM_INT, or MISSION_ITEM (degrees as floats, turned into the int form; finite:
+    ``position_invalid``)."""
     x, y = msg.x, msg.y
     if msg.get_type() == "MISSION_ITEM" and msg.frame in GLOBAL_FRAMES:
         x, y = round(x * 1e7), round(y * 1e7)
@@ -200,6 +213,12 @@ class MissionProtocol:
         u.last_heard_s = now_s
         if msg.seq != len(u.items):
             return                              # not the one asked for: ignored, asked again
+        invalid = position_invalid(msg)
+        if invalid is not None:
+            self.upload = None
+            self.log(f"[sitl] mission upload refused at item {msg.seq}: position not finite")
+            self._ack(link, to, invalid, u.mission_type)
+            return
         item = item_of(msg)
         home = self.rules.home_is_item0 and u.mission_type == M.MAV_MISSION_TYPE_MISSION and item.seq == 0
         result = M.MAV_MISSION_ACCEPTED if home else check_item(item, u.mission_type)
