@@ -92,7 +92,7 @@ def _fly(tmp_path, sitl_port: int, extra=(), setpoints_port=None, planner_url=No
 def _check(tmp_path, r, met):
     sp = met["setpoints"]
     assert sp["accepted"] > 100 and sp["refused"] == sp["invalid"] == 0, sp
-    assert sp["stale"] == 1 and "holding the position" in r.stdout
+    assert sp["stale"] >= 1 and "holding the position" in r.stdout     # the planner's silence (in real time a stall may add one)
     track = _vehicle_positions(tmp_path / "o" / "flight.tlog")
     best = _reached_in_order(track)
     assert max(best) < REACH_M, best

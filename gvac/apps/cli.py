@@ -164,6 +164,18 @@ def cmd_sitl(args) -> int:
     return 0
 
 
+def _offboard_files(res, args, out: Path, vehicle, interrupted: bool = False) -> dict:
+    """metrics.json (with ``"interrupted": true`` for the part flown before a signal) and
+    flight.ulg of an offboard flight; its metrics."""
+    from gvac.common.metrics import write_json
+    from gvac.common.ulog import write_ulog
+    metrics = {"scenario": str(args.scenario), "controller": str(args.controller), "output": args.output,
+               **({"interrupted": True} if interrupted else {}), **res.metrics}
+    write_json(out / "metrics.json", metrics)
+    write_ulog(out / "flight.ulg", res.log, vehicle.thrust_max_n, vehicle.torque_max_nm)
+    return metrics
+
+
 def cmd_offboard(args) -> int:
     if args.sysid is not None and not 1 <= args.sysid <= 255:
         raise ConfigError(f"command line: --sysid {args.sysid}: a MAVLink system id is 1–255")
@@ -174,9 +186,7 @@ def cmd_offboard(args) -> int:
                            else None)                                                       # thread
     from mavlink_bridge.link import LinkError
 
-    from gvac.common.metrics import write_json
     from gvac.offboard.node import OffboardError, OffboardNode
-    from gvac.common.plot import plot_tracking
 
     _positive("--control-rate", args.control_rate)
     vehicle, ctrl, scen = load_setup(args)
@@ -197,11 +207,7 @@ def cmd_offboard(args) -> int:
     except OffboardError as e:
         interrupted = e.code in (130, 143)
         if interrupted and node.rows.n:               # the part flown
-            part = node.result()
-            write_json(out / "metrics.json", {"scenario": str(args.scenario), "controller": str(args.controller),
-                                              "output": args.output, "interrupted": True, **part.metrics})
-            from gvac.common.ulog import write_ulog
-            write_ulog(out / "flight.ulg", part.log, vehicle.thrust_max_n, vehicle.torque_max_nm)
+            _offboard_files(node.result(), args, out, vehicle, interrupted=True)
         print(f"gvac offboard: {'stopped' if interrupted else 'error'}: {e}", file=sys.stderr)
         return e.code
     except KeyboardInterrupt:
@@ -214,11 +220,8 @@ def cmd_offboard(args) -> int:
         release_realtime(grant)                     # the flight is over: the plots at SCHED_OTHER
     if node.ardupilot and opts.ardupilot_controller is not None:
         args.controller = "tuned-ardupilot"
-    metrics = {"scenario": str(args.scenario), "controller": str(args.controller),
-               "output": args.output, **res.metrics}
-    write_json(out / "metrics.json", metrics)
-    from gvac.common.ulog import write_ulog
-    write_ulog(out / "flight.ulg", res.log, vehicle.thrust_max_n, vehicle.torque_max_nm)
+    metrics = _offboard_files(res, args, out, vehicle)
+    from gvac.common.plot import plot_tracking
     plot_tracking(res.log, out / "tracking.png",
                   f"gvac offboard ({args.output}): scenario {args.scenario}, controller {args.controller}")
     print_summary(metrics, out)

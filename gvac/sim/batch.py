@@ -160,6 +160,14 @@ def _merge(groups, parts, n):
                             gaps_clamped=max(s.gaps_clamped for s in sts))
 
 
+def _plant_of(flights: Sequence[Flight], dt: float) -> BatchPlant:
+    """The flights' vehicles, each with its scenario's disturbances, noise, seed and faults."""
+    return BatchPlant([f.plant_vehicle() for f in flights], dt=dt,
+                      disturbances=[f.scenario.disturbances for f in flights],
+                      noise=[f.scenario.noise for f in flights], seeds=[f.scenario.seed for f in flights],
+                      faults=[f.scenario.faults for f in flights])
+
+
 def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
                    exact: bool = False, observe=None) -> BatchResult:
     """Fly every flight to the end (torque output); figures per flight as ``bench`` names them.
@@ -171,10 +179,7 @@ def simulate_batch(flights: Sequence[Flight], *, record: Sequence[int] = (),
     phys_hz, ctrl_hz = scen.physics_rate_hz, scen.control_rate_hz
     ratio = steps_per_control(phys_hz, ctrl_hz)
     dt = 1.0 / phys_hz
-    plant = BatchPlant([f.plant_vehicle() for f in flights], dt=dt,
-                       disturbances=[f.scenario.disturbances for f in flights],
-                       noise=[f.scenario.noise for f in flights], seeds=[f.scenario.seed for f in flights],
-                       faults=[f.scenario.faults for f in flights])
+    plant = _plant_of(flights, dt)
     horizons = np.array([horizon_of(f) for f in flights])
     groups = [_Group(flights, np.nonzero(horizons == h)[0], float(h), exact) for h in np.unique(horizons)]
     delay = np.array([latency_steps(f.scenario.latency_s, dt) for f in flights])
