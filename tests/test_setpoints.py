@@ -146,7 +146,12 @@ def test_a_velocity_setpoint_moves_from_where_the_reference_is_and_a_hold_stops_
     path.hold(T + 2.0)
     t1, T1 = path.joins[-1]
     rest = path.at(t1 + T1)
-    assert rest.p_ned_m == pytest.approx(where.p_ned_m, abs=1e-9) and rest.v_ned_mps == pytest.approx((0, 0, 0), abs=1e-9)
+    # it brakes from 1 m/s without turning back: at rest where a smooth stop over T1 takes it,
+    # 1 m/s · T1/2 further on, and north only ever increases on the way
+    stop = (where.p_ned_m[0] + 0.5 * T1, where.p_ned_m[1], where.p_ned_m[2])
+    assert rest.p_ned_m == pytest.approx(stop, abs=1e-9) and rest.v_ned_mps == pytest.approx((0, 0, 0), abs=1e-9)
+    north = [path.at(t).p_ned_m[0] for t in np.linspace(t1, t1 + T1 + 1.0, 300)]
+    assert all(b >= a - 1e-12 for a, b in zip(north, north[1:])) and north[-1] == pytest.approx(stop[0], abs=1e-9)
     assert _vec(path.at(t1)) == pytest.approx(_vec(where), abs=1e-12)     # no step at the hold
 
 
@@ -156,7 +161,29 @@ def test_a_yaw_rate_alone_turns_from_the_references_yaw():
     _, T = path.joins[-1]
     f = path.at(T + 1.0)
     assert f.yaw_rate_radps == pytest.approx(0.2, abs=1e-12)
-    assert f.yaw_rad == pytest.approx(0.5 + 0.2 * (T + 1.0), abs=1e-9)
+    # turned from where the reference is: the rate's smooth start leaves 0.2·T/2 behind
+    assert f.yaw_rad == pytest.approx(0.5 + 0.2 * (T + 1.0 - T / 2), abs=1e-9)
+
+
+@pytest.mark.parametrize("speed", [1.0, 5.0, 10.0])
+def test_a_velocity_setpoint_is_reached_without_overshoot(speed):
+    """From a hover, one velocity setpoint: the reference's speed rises to the setpoint's and
+    never beyond it (no position to win back: nobody set one)."""
+    path = SetpointPath(Hover((1.0, 2.0, -2.0), 0.3, 60.0))
+    path.take(0.0, _sp(v=(speed, 0.0, 0.0)))
+    _, T = path.joins[-1]
+    speeds = [math.hypot(*path.at(t).v_ned_mps[:2]) for t in np.linspace(0.0, T + 1.0, 400)]
+    assert max(speeds) <= speed * (1 + 1e-9) and speeds[-1] == pytest.approx(speed, rel=1e-12)
+
+
+def test_a_streamed_velocity_setpoint_is_one_join_and_is_flown_at_its_speed():
+    """2 m/s sent at 20 Hz for 8 s: the same target each time (its position is the join's), so
+    one join, and the speed reaches 2 m/s without overshoot."""
+    path = SetpointPath(Hover((1.0, 2.0, -2.0), 0.3, 60.0))
+    for k in range(160):
+        path.take(0.05 * k, _sp(v=(2.0, 0.0, 0.0)))
+    speeds = [math.hypot(*path.at(t).v_ned_mps[:2]) for t in np.linspace(0.0, 8.0, 800)]
+    assert len(path.joins) == 1 and max(speeds) <= 2.0 * (1 + 1e-9) and speeds[-1] == pytest.approx(2.0, rel=1e-9)
 
 
 # ---------------------------------------------------------------- the stream

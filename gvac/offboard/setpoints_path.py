@@ -26,9 +26,15 @@ differ from the reference by little, and the reference is its path within the jo
 setpoint whose target is the one being flown (the same setpoint again, or a stream's next
 point on the same extrapolation, to ``SAME``) changes nothing: the join under way goes on.
 
-``hold(t)``: the target becomes the reference's position and yaw at t, at rest (joined the
-same way): before the first setpoint the scenario's path (``base``) is flown; a hold is where
-the flight goes when the setpoints stop (``gvac.offboard.setpoints``).
+A setpoint that sets no position (a velocity or an acceleration; a yaw rate without a yaw) is
+met from where the reference is: its position difference is −D₁·T/2 (``_free_start``), the
+distance a smooth velocity change leaves behind, so the speed rises to the setpoint's and not
+beyond (joined to p + vτ instead, 1 m/s overshot to 1.79 m/s); and a stream of it is one target.
+
+``hold(t)``: zero velocity and yaw rate, their position and yaw free: the reference brakes
+smoothly to rest and holds where it stops: before the first setpoint the scenario's path
+(``base``) is flown; a hold is where the flight goes when the setpoints stop
+(``gvac.offboard.setpoints``).
 """
 from __future__ import annotations
 
@@ -91,12 +97,25 @@ def _flat(x: np.ndarray) -> FlatReference:
     return FlatReference(*t, yaw_rad=float(x[0, 3]), yaw_rate_radps=float(x[1, 3]), yaw_acc_radps2=float(x[2, 3]))
 
 
-def join_duration(D: np.ndarray, lim: JoinLimits) -> float:
+def _free_start(D: np.ndarray, T: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """[c, k, d]: D for each T, where a ``free`` column's position difference is −D₁·T/2: the
+    distance a velocity difference fading as the smooth step H₀ leaves behind over T (∫H₀ = ½),
+    so that a velocity (or yaw-rate) setpoint is met without winning back a position that
+    nobody set (joined to p + vτ from the reference's own position, the velocity overshot by
+    79 % at 1 m/s)."""
+    Dc = np.repeat(D[None], len(T), axis=0)
+    Dc[:, 0, free] = -0.5 * T[:, None] * D[None, 1, free]
+    return Dc
+
+
+def join_duration(D: np.ndarray, lim: JoinLimits, free=None) -> tuple[float, np.ndarray]:
     """The shortest T of ``LADDER_S`` whose join from the difference ``D`` [k, d] stays within
-    ``lim`` (or within D's own start where that is above a limit); the longest tried if none."""
+    ``lim`` (or within D's own start where that is above a limit); the longest tried if none.
+    ``free`` (d,): columns whose position nobody set (``_free_start``). (T, the D for T)."""
     T = LADDER_S[LADDER_S <= MAX_JOIN_S]
+    Dc = _free_start(D, T, np.zeros(4, dtype=bool) if free is None else np.asarray(free))
     W = T[:, None, None] ** (np.arange(ORDERS)[None, None, :] - np.arange(ORDERS)[None, :, None])   # [c, n, k]
-    e = np.einsum("nks,cnk,kd->cnsd", B_GRID, W, D)
+    e = np.einsum("nks,cnk,ckd->cnsd", B_GRID, W, Dc)
     checks = ((np.linalg.norm(e[:, 1, :, :2], axis=-1), lim.speed_mps, np.linalg.norm(D[1, :2])),
               (np.abs(e[:, 1, :, 2]), lim.vertical_speed_mps, abs(D[1, 2])),
               (np.linalg.norm(e[:, 2, :, :3], axis=-1), lim.accel_mps2, np.linalg.norm(D[2, :3])),
@@ -105,7 +124,8 @@ def join_duration(D: np.ndarray, lim: JoinLimits) -> float:
     ok = np.ones(len(T), dtype=bool)
     for peak, limit, start in checks:
         ok &= peak.max(axis=1) <= max(limit, start) * (1.0 + 1e-9)
-    return float(T[np.argmax(ok)] if ok.any() else T[-1])
+    c = int(np.argmax(ok)) if ok.any() else len(T) - 1
+    return float(T[c]), Dc[c]
 
 
 class SetpointPath:
@@ -154,20 +174,28 @@ class SetpointPath:
         has_yaw, has_rate = math.isfinite(sp.yaw_rad), math.isfinite(sp.yaw_rate_radps)
         x[1, 3] = sp.yaw_rate_radps if has_rate else 0.0
         x[0, 3] = now[0, 3] + frames.wrap_pi(sp.yaw_rad - now[0, 3]) if has_yaw else now[0, 3]
-        if self.target is not None and np.allclose(x, self._target_at(t_s), rtol=0.0, atol=SAME):
-            return                                 # the target being flown, sent again: nothing changes
-        self._join(t_s, now, x)
+        free = np.array([not has_p] * 3 + [not has_yaw and has_rate])
+        if self.target is not None:                # the target being flown, sent again: nothing changes
+            flown = self._target_at(t_s)
+            set_ = np.ones_like(x, dtype=bool)
+            set_[0, free] = False                  # (a position nobody set is where the join put it)
+            if np.allclose(x[set_], flown[set_], rtol=0.0, atol=SAME):
+                return
+        self._join(t_s, now, x, free)
 
     def hold(self, t_s: float) -> None:
-        """Hold where the reference is at ``t_s``, at rest."""
+        """Come to rest from ``t_s`` on and hold there: a zero velocity and yaw rate whose
+        position and yaw nobody set, so the join brakes without turning back (PX4 holds at its
+        braking point too); at 5 m/s, holding where the reference was overshot that point by
+        13.7 m and flew back."""
         now = self._state(t_s)
         x = np.zeros((ORDERS, 4))
         x[0] = now[0]
-        self._join(t_s, now, x)
+        self._join(t_s, now, x, np.ones(4, dtype=bool))
 
-    def _join(self, t_s: float, now: np.ndarray, x: np.ndarray) -> None:
-        self.t0, self.target = t_s, x
-        self.D = now - x
-        self.T = join_duration(self.D, self.limits)
+    def _join(self, t_s: float, now: np.ndarray, x: np.ndarray, free=None) -> None:
+        self.t0 = t_s
+        self.T, self.D = join_duration(now - x, self.limits, free)
+        self.target = now - self.D                 # x, but a free position where the join ends it
         self.scale = self.T ** (POWERS[:ORDERS, None] - POWERS[None, :ORDERS])     # T^(k−n) [k, n]
         self.joins.append((t_s, self.T))
