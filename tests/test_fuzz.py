@@ -31,6 +31,18 @@ for i in range(0, len(datagrams), 100):            # bursts of 100 datagrams
 """
 
 
+def kernel_drops(port: int) -> int:
+    """Datagrams the kernel dropped at the UDP socket bound to ``port`` (its receive buffer
+    full: /proc/net/udp's last column), so that a stall of the SITL on a loaded machine is told
+    from a datagram the SITL did not count."""
+    drops = 0
+    for line in open("/proc/net/udp").read().splitlines()[1:]:
+        cols = line.split()
+        if int(cols[1].split(":")[1], 16) == port:
+            drops += int(cols[-1])
+    return drops
+
+
 def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=None, spread_s: float = 20.0):
     """Fly `paper` in real time while the fuzzer's datagrams (at least ``n_messages``
     messages) go to the SITL's offboard port in bursts, spread over ``spread_s``."""
@@ -61,7 +73,9 @@ def fly_under_fuzz(tmp_path, fuzzer: Fuzzer, n_messages: int, *sitl_args, key=No
                                   preexec_fn=lambda: os.nice(19))
         assert sender.wait(timeout=60 + spread_s) == 0
         out, err = ctl.communicate(timeout=90 + spread_s)
+        drops = kernel_drops(port)
         stats = sitl.stop()
+    stats["kernel_drops"] = drops
     assert ctl.returncode == 0, out + err
     met = json.loads((tmp_path / "o" / "metrics.json").read_text())
     met["in_process"] = in_process(scen)
@@ -73,8 +87,12 @@ def check(stats, met, fuzzer):
     got = {k: c[k] for k in COUNTED}
     want = {k: fuzzer.expected.get(k, 0) for k in COUNTED}
     errs = {k: v["max_abs_after_settle"] for k, v in met["channels"].items()}
-    print(f"{fuzzer.messages} messages; counted {got}; flight {errs}")
-    assert got == want
+    print(f"{fuzzer.messages} messages; counted {got}; kernel drops {stats['kernel_drops']}; flight {errs}")
+    if stats["kernel_drops"] == 0:
+        assert got == want
+    else:      # a stall filled the 1 MiB buffer: what was lost was never read; all read was counted
+        assert all(got[k] <= want[k] for k in COUNTED) and sum(got.values()) < sum(want.values()), (got, want)
+        assert sum(want.values()) - sum(got.values()) <= 100 * stats["kernel_drops"]   # ≤ 100 messages a datagram
     # nothing the fuzzer sent moved the vehicle: the flight is the same scenario's in process
     # (6.6e-4 m, 1.5e-3–2.0e-3 rad) within REAL_TIME× (tests/figures.py; was 2e-2)
     assert over(errs, met["in_process"], REAL_TIME) == {}
