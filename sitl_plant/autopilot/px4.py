@@ -14,7 +14,8 @@
   mavlink_main.cpp configures its onboard (normal) mode;
 - AUTOPILOT_VERSION claims what is implemented: MAVLink 2, COMMAND_INT, SET_ATTITUDE_TARGET,
   SET_POSITION_TARGET_LOCAL_NED, SET_POSITION_TARGET_GLOBAL_INT, MISSION_INT (missions are
-  stored, ``missions``; flown by ``gvac offboard --mission``, not in AUTO mode), PARAM_ENCODE_BYTEWISE
+  stored, ``missions``; flown in AUTO.MISSION by PX4's position control, ``mission_mode``, or
+  by ``gvac offboard --mission``), PARAM_ENCODE_BYTEWISE
   (no FTP: this SITL NAKs every FTP request);
 - beyond arm / take-off / land / RTL, the commands MAVSDK's Action plugin sends to PX4:
   MAV_CMD_DO_REPOSITION (goto: Hold at that place) and MAV_CMD_DO_ORBIT, and the geofence
@@ -30,16 +31,21 @@ from mavlink_bridge.messages import px4_custom_mode, px4_sw_version
 from sitl_plant.autopilot.endpoint import UdpEndpoint
 from sitl_plant.autopilot.failure_detector import Px4Onboard
 from sitl_plant.autopilot.intake import Intake
+from sitl_plant.autopilot.mission_mode import item_reached_encode, mission_current_encode
 from sitl_plant.autopilot.missions import PX4_RULES
 from sitl_plant.autopilot.params import Params
 from sitl_plant.autopilot.personality import Personality
 from sitl_plant.autopilot.px4_commands import (
-    Px4Commander, Px4OnboardLoops, command_handlers, command_params, orbit_status_encode)
+    MISSION, Px4Commander, Px4OnboardLoops, command_handlers, command_params, orbit_status_encode)
 from sitl_plant.autopilot.px4_setpoints import decode_global_int, decode_local_ned
 from sitl_plant.autopilot.streams import GCS_STREAMS, OFFBOARD_STREAMS
 
 _TARGET = mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
 _ORBIT = mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS
+# MISSION_CURRENT on mavlink_mission.cpp's slow rate (decision: 2 Hz), MISSION_ITEM_REACHED repeated
+# after an item (both sent only with a mission stored / an item reached)
+_MCUR, _MREACHED = mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM_REACHED
+_MISSION_RATES = {_MCUR: 2.0, _MREACHED: 5.0}
 
 # PX4 v1.13.3 (FIRMWARE_VERSION_TYPE_OFFICIAL): the last PX4 that takes SET_ACTUATOR_CONTROL_TARGET,
 # which this SITL takes (v1.14 removed it); another version is reported with gvac sitl --px4-version
@@ -57,8 +63,8 @@ class _Px4Loops(Px4Onboard, Px4OnboardLoops):
 
 class Px4Personality(Personality):
     name = "px4"
-    offboard_streams = {**OFFBOARD_STREAMS, _TARGET: 10.0, _ORBIT: 2.0}
-    gcs_streams = {**GCS_STREAMS, _TARGET: 1.0, _ORBIT: 2.0}
+    offboard_streams = {**OFFBOARD_STREAMS, _TARGET: 10.0, _ORBIT: 2.0, **_MISSION_RATES}
+    gcs_streams = {**GCS_STREAMS, _TARGET: 1.0, _ORBIT: 2.0, **_MISSION_RATES}
     mission_rules = PX4_RULES
 
     def __init__(self, version: tuple[int, int, int] = PX4_DEFAULT_VERSION,
@@ -82,7 +88,7 @@ class Px4Personality(Personality):
                             self.offboard_streams, *ids, 0, stamps)]
 
     def commander(self, settings, hooks: dict):
-        return Px4Commander(settings, self.home, self._fence_items, **hooks)
+        return Px4Commander(settings, self.home, self._fence_items, lambda: self.missions, **hooks)
 
     def onboard(self, plant, gains, commander):
         return _Px4Loops(plant, gains, commander, self.home)
@@ -92,10 +98,13 @@ class Px4Personality(Personality):
                       + command_params(commander))
 
     def command_handlers(self, server, link, msg) -> dict:
-        return command_handlers(server.commander, msg)
+        return command_handlers(server.commander, msg, lambda: server.plant.landed)
 
     def telemetry_encoders(self, telemetry) -> dict:
-        return {_ORBIT: lambda mav: orbit_status_encode(mav, telemetry._t_us(), telemetry.commander)}
+        c = telemetry.commander
+        return {_ORBIT: lambda mav: orbit_status_encode(mav, telemetry._t_us(), c),
+                _MCUR: lambda mav: mission_current_encode(mav, self.missions, c.mission_run, c.mode == MISSION),
+                _MREACHED: lambda mav: item_reached_encode(mav, c.mission_run, c.now())}
 
     def intake(self, counters, options, limits, commander):
         """PX4's intake, with the position targets: BODY_NED rotated by the attitude of the

@@ -27,6 +27,17 @@ Read in PX4-Autopilot (the v1.14/v1.15 line's stored copies):
   was found (PX4's Loiter on a multicopter, ``preproject_stop_point``), 3 returns
   (AUTO.RTL), 5 lands (AUTO.LAND); arming is denied outside the fence (GF_ACTION ≥ 2), as
   PX4's geofence arming check.
+- the mission (``mission_mode``): AUTO.MISSION by MAV_CMD_DO_SET_MODE / SET_MODE (main 4, sub 4)
+  or MAV_CMD_MISSION_START, which v1.15's Commander.cpp answers by switching to AUTO.MISSION
+  and arming (param1, the first item, −1 or an item of the mission, else DENIED). A mission
+  this SITL cannot fly (an item it does not fly: DO_JUMP, NAV_LOITER_UNLIM, …; no mission) is
+  DENIED with a STATUSTEXT naming the item, before anything moves (PX4 checks its missions'
+  feasibility on upload and refuses Mission mode for an invalid one; decision: the check here
+  is at the start, and PX4's skipping of DO_ items it does not act on is not followed: only
+  DO_CHANGE_SPEED and DO_LAND_START are passed over). Armed, the mission starts at its current
+  item (MISSION_SET_CURRENT), or at its first once finished; disarmed, the mode is taken and
+  the mission flies at arming. Leaving the mode pauses it: back in AUTO.MISSION it starts
+  afresh from the item that was current.
 """
 from __future__ import annotations
 
@@ -35,10 +46,12 @@ from dataclasses import replace
 
 from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
-from mavlink_bridge.messages import MAIN_POSCTL
+from flight_common.mission_plan import PX4_PLAN, MissionRefused
+from mavlink_bridge.messages import MAIN_AUTO, MAIN_POSCTL, SUB_AUTO_MISSION
 
 from sitl_plant.autopilot.commander import LAND, LOITER, Commander, InvalidCommand
 from sitl_plant.autopilot.geofence import GeofenceWatch, breach
+from sitl_plant.autopilot.mission_mode import AutoRules, MissionRun, plan_stored, refusal_text
 from sitl_plant.autopilot.onboard import OnboardLoops
 from sitl_plant.autopilot.orbit import FRONT_TO_CENTER, UNCHANGED, OrbitTask
 from sitl_plant.autopilot.params import INT32, REAL32, ParamDef, ParamError
@@ -47,6 +60,9 @@ from sitl_plant.autopilot.px4_goto import BrakeTask, LineTask, Speeds
 M = mavlink
 SUB_POSCTL_ORBIT = 1                    # PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT
 ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT)
+MISSION = (MAIN_AUTO, SUB_AUTO_MISSION)
+# PX4 v1.15's defaults: MPC_ACC_HOR 3, MPC_Z_V_AUTO_UP 3, MPC_Z_V_AUTO_DN 1.5, MPC_TKO_SPEED 1.5 m/s
+PX4_AUTO = AutoRules(PX4_PLAN, 3.0, 3.0, 1.5, 1.5, takeoff_inserted=True, rtl_leaves_mission=True)
 CHANGE_MODE = M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 INT32_MAX = 2**31 - 1
 NAN_AS_INT = 0x7ff80000             # a float NaN's bits sent in x and y
@@ -78,12 +94,16 @@ class Px4Commander(Commander):
     """PX4's commander with Hold-at-a-place, Orbit and the geofence (``home``: lat, lon [deg],
     alt AMSL [m] of the local origin; ``fence_items``: () → the stored fence list)."""
 
-    def __init__(self, settings, home, fence_items=lambda: [], **hooks):
+    def __init__(self, settings, home, fence_items=lambda: [], missions=lambda: None, **hooks):
+        """``missions``: () → the mission protocol's store (``missions.MissionProtocol``) or None."""
         super().__init__(settings, **hooks)
         self.home = tuple(home)
         self.task = None                     # a LineTask (Hold at a place) or an OrbitTask
         self.speeds = Speeds()
         self.fence = GeofenceWatch(fence_items, self.home)
+        self.missions = missions
+        self.mission_run: MissionRun | None = None      # the mission flown in AUTO.MISSION
+        self.landed_now = True                          # the land detector's last answer
 
     def mode_name(self) -> str:
         return "POSCTL.ORBIT" if self.mode == ORBIT else super().mode_name()
@@ -91,7 +111,81 @@ class Px4Commander(Commander):
     def set_mode(self, main: int, sub: int = 0) -> None:
         if (main, sub) != self.mode:
             self.task = None
+            if self.mission_run is not None and not self.mission_run.finished:
+                self.missions().current = self.mission_run.current      # paused: resumed from here
+            self.mission_run = None
         super().set_mode(main, sub)
+
+    # ------------------------------------------------------------------ AUTO.MISSION
+    def request_mode(self, base_mode: float, main: float, sub: float) -> int:
+        if all(math.isfinite(v) for v in (main, sub)) and (int(main), int(sub)) == MISSION \
+                and int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return self.mission_mode()
+        return super().request_mode(base_mode, main, sub)
+
+    def _plan(self, announce: bool = True):
+        """The stored mission's legs from where the vehicle is, or None (refused, said)."""
+        store = self.missions()
+        items = store.mission() if store is not None else []
+        done = store is None or not items
+        try:
+            return plan_stored(items, self.home, self.where().p_ned_m, PX4_AUTO, self.speeds.xy_cruise_mps,
+                               0 if done else store.current)
+        except MissionRefused as e:
+            if announce:
+                self.text(M.MAV_SEVERITY_CRITICAL, refusal_text(e))
+            return None
+
+    def mission_mode(self) -> int:
+        """AUTO.MISSION: DENIED for a mission it cannot fly; flown now if armed."""
+        if self._plan() is None:
+            return M.MAV_RESULT_DENIED
+        self.set_mode(*MISSION)
+        if self.armed and self.mission_run is None:
+            self._start_run()
+        return M.MAV_RESULT_ACCEPTED
+
+    def mission_start(self, first: float, landed: bool) -> int:
+        """MAV_CMD_MISSION_START: AUTO.MISSION and arm (Commander.cpp, VEHICLE_CMD_MISSION_START)."""
+        store = self.missions()
+        total = len(store.mission()) if store is not None else 0
+        if not (math.isfinite(first) and -1 <= first < max(total, 1)):
+            self.text(M.MAV_SEVERITY_CRITICAL, "Mission start denied")
+            return M.MAV_RESULT_DENIED
+        if first >= 0 and store is not None:
+            store.current = int(first)
+        if self._plan() is None:
+            return M.MAV_RESULT_DENIED
+        self.set_mode(*MISSION)
+        if not self.armed:
+            result = self.arm(1.0, 0.0, landed)
+            if result != M.MAV_RESULT_ACCEPTED:
+                self.text(M.MAV_SEVERITY_CRITICAL, "Mission start denied")
+            return result
+        if self.mission_run is None:
+            self._start_run()
+        return M.MAV_RESULT_ACCEPTED
+
+    def _start_run(self) -> None:
+        legs = self._plan()
+        if legs is None:
+            self.hold()
+            return
+        s = self.where()
+        self.mission_run = MissionRun(legs, PX4_AUTO, s.p_ned_m, self._yaw(), self.now(), self.landed_now)
+        self.mission_events(self.mission_run.events)
+
+    def mission_events(self, events) -> None:
+        store = self.missions()
+        for kind, seq in events:
+            if kind == "current" and store is not None:
+                store.current = seq
+            elif kind == "rtl":
+                self.rtl()
+            elif kind == "finished":
+                store.current = 0
+                self.text(M.MAV_SEVERITY_INFO, "Mission finished, landed" if self.landed_now
+                          else "Mission finished, loitering")
 
     def takeoff(self, alt_amsl_m: float) -> int:
         self.task = None
@@ -173,10 +267,20 @@ class Px4Commander(Commander):
             if why is not None:
                 self.text(M.MAV_SEVERITY_CRITICAL, "Arming denied: vehicle outside geofence")
                 return M.MAV_RESULT_DENIED
-        return super().arm(value, force_magic, landed)
+        if value == 1.0 and not self.armed and self.mode == MISSION and self._plan() is None:
+            return M.MAV_RESULT_DENIED          # PX4: arming in Mission mode needs a valid mission
+        result = super().arm(value, force_magic, landed)
+        if self.armed and self.mode == MISSION and self.mission_run is None:
+            self.landed_now = landed
+            self._start_run()
+        return result
 
     def update(self, landed: bool) -> None:
+        self.landed_now = landed
         super().update(landed)
+        run = self.mission_run
+        if run is not None and self.mode == MISSION and self.armed:
+            self.mission_events(run.update(self.now(), self.where().p_ned_m, landed))
         if self.armed and not landed:
             why = self.fence.check(self.now(), self.where().p_ned_m)
             if why is not None:
@@ -204,14 +308,19 @@ class Px4OnboardLoops(OnboardLoops):
             return task.setpoint(s.p_ned_m, frames.quat_to_euler(s.q_ned_frd)[2], c.now())
         if isinstance(task, (LineTask, BrakeTask)) and c.mode == LOITER:
             return task.at(c.now())
+        run = getattr(c, "mission_run", None)
+        if run is not None and c.mode == MISSION:
+            return run.setpoint(c.now(), self.gains.land_speed_mps)
         return super().own_mode_setpoint(s)
 
 
-def command_handlers(commander: Px4Commander, msg) -> dict:
-    """The PX4 commands of this module: MAV_CMD → handler(params) → MAV_RESULT."""
+def command_handlers(commander: Px4Commander, msg, landed=lambda: True) -> dict:
+    """The PX4 commands of this module: MAV_CMD → handler(params) → MAV_RESULT (``landed``: ()
+    → the plant on the ground, for MISSION_START's arming)."""
     return {
         M.MAV_CMD_DO_REPOSITION: lambda p: commander.reposition(p[0], p[1], p[3], *place_of(msg, p)),
         M.MAV_CMD_DO_ORBIT: lambda p: commander.orbit(p[0], p[1], p[2], *place_of(msg, p)),
+        M.MAV_CMD_MISSION_START: lambda p: commander.mission_start(p[0], landed()),
     }
 
 
