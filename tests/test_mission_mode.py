@@ -31,12 +31,12 @@ def upload(srv, link, rows):
     return [m for m in link.sent if m.get_type() == "MISSION_ACK"][-1].type
 
 
-def fly_until(srv, link, done, limit_s: float, every_s: float = 0.1):
-    """Physics steps until ``done()`` or ``limit_s``; the vehicle's (t, position, speed) each
-    ``every_s``, and every MISSION_ITEM_REACHED / MISSION_CURRENT seq sent (streams sent as the
-    server sends them)."""
+def fly_until(srv, link, done, limit_s: float, every_s: float = 0.1, after_s: float = 1.0):
+    """Physics steps until ``after_s`` after ``done()``, or ``limit_s``; the vehicle's (t,
+    position, speed) each ``every_s``, and every MISSION_ITEM_REACHED / MISSION_CURRENT seq sent
+    (streams sent as the server sends them)."""
     track, reached, current = [], [], []
-    every = int(round(every_s / srv.plant.dt))
+    every, end = int(round(every_s / srv.plant.dt)), math.inf
     for i in range(int(round(limit_s / srv.plant.dt))):
         srv.physics_step()
         for mid in link.schedule.take_due(srv.plant.steps):
@@ -48,7 +48,9 @@ def fly_until(srv, link, done, limit_s: float, every_s: float = 0.1):
         if i % every == 0:
             s = srv.plant.true_state()
             track.append((srv.plant.t, s.p_ned_m, math.hypot(s.v_ned_mps[0], s.v_ned_mps[1])))
-        if done():
+        if end == math.inf and done():
+            end = srv.plant.t + after_s
+        if srv.plant.t >= end:
             break
     return track, reached, current
 
@@ -118,7 +120,7 @@ def test_px4_on_the_ground_climbs_before_a_first_waypoint(px4):
     # MAVSDK's start_mission: DO_SET_MODE AUTO (4) / MISSION (4)
     assert command(srv, link, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4.0, 4.0) == ACCEPTED
     c = srv.commander
-    track, _, _ = fly_until(srv, link, lambda: c.mission_run.phase == "fly", 10.0)
+    track, _, _ = fly_until(srv, link, lambda: c.mission_run.phase == "fly", 10.0, after_s=0.0)
     p = srv.plant.true_state().p_ned_m
     assert abs(p[2] + 4.0) <= 0.8 and math.hypot(p[0], p[1]) < 0.2        # straight up, then
     fly_until(srv, link, lambda: c.mission_run.finished, 15.0)
@@ -144,3 +146,75 @@ def test_px4_mission_start_without_a_mission_is_denied(px4):
     assert command(srv, link, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4.0, 4.0) \
         == M.MAV_RESULT_DENIED
     assert "Mission rejected: no valid mission" in texts(srv) and not srv.commander.armed
+
+
+# ------------------------------------------------------------------ ArduCopter's AUTO
+@pytest.fixture
+def ardu():
+    srv = server("ardupilot")
+    srv.said = []
+    srv.say = srv.said.append
+    yield srv, FakeLink()
+    srv.close()
+
+
+def ardu_rows():
+    """Home (item 0, as ArduPilot keeps it), take-off to 4 m, speed 3 m/s, a waypoint 10 m north
+    (param2 0.3 m: ignored, WPNAV_RADIUS 2 m), one 10 m east of it (hold 1 s), land at home."""
+    return [(M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL_INT, 0.0, 0.0, 0.0, 0.0, 0.0),
+            (M.MAV_CMD_NAV_TAKEOFF, REL, 0.0, 0.0, 0.0, 0.0, 4.0),
+            (M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_FRAME_MISSION, 1.0, 3.0, 0.0, 0.0, 0.0),
+            (M.MAV_CMD_NAV_WAYPOINT, REL, 0.0, 0.3, 10.0, 0.0, 4.0),
+            (M.MAV_CMD_NAV_WAYPOINT, REL, 1.0, 0.3, 10.0, 10.0, 4.0),
+            (M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_FRAME_MISSION, 0.0, 0.0, 0.0, 0.0, 0.0)]
+
+
+def ardu_mode(srv, link, mode: int):
+    return command(srv, link, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(mode))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("start", ["auto", "mission_start"])
+def test_arducopter_flies_its_mission_in_auto_and_disarms_landed(ardu, start):
+    srv, link = ardu
+    for mid in (M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED):
+        link.schedule.set_rate(mid, 5.0, 0)
+    assert upload(srv, link, ardu_rows()) == M.MAV_MISSION_ACCEPTED
+    assert ardu_mode(srv, link, 3) == ACCEPTED                  # AUTO while disarmed: taken
+    assert command(srv, link, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == M.MAV_RESULT_FAILED
+    assert "Arm: Mode not armable" in texts(srv)
+    assert ardu_mode(srv, link, 4) == ACCEPTED                  # GUIDED, arm, then AUTO / MISSION_START
+    assert command(srv, link, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == ACCEPTED
+    if start == "auto":
+        assert ardu_mode(srv, link, 3) == ACCEPTED
+    else:
+        assert command(srv, link, M.MAV_CMD_MISSION_START, 0.0, 0.0) == ACCEPTED
+    c = srv.commander
+    assert c.mode_name() == "AUTO" and srv.telemetry.heartbeat(link.mav).custom_mode == 3
+    track, reached, current = fly_until(srv, link, lambda: not c.armed, 90.0)
+    assert not c.armed and srv.plant.landed
+    log = c.mission_run.reached_log
+    assert [r[0] for r in log] == [1, 3, 4, 5] and reached == [1, 3, 4, 5] and current[:3] == [1, 3, 4]
+    for _, _, p, off in log[1:3]:
+        assert off <= 2.0 and abs(p[2] + 4.0) <= 0.8                   # WPNAV_RADIUS, not param2
+    t3, t4 = log[1][1], log[2][1]
+    cruise = [v for t, _, v in track if t3 + 1.8 < t < t3 + 3.3]        # 10 m at 3 m/s, 2.5 m/s²
+    assert sum(cruise) / len(cruise) == pytest.approx(3.0, rel=0.05)
+    assert max(v for t, _, v in track if t3 < t < t4) <= 3.0 * 1.2
+    p = srv.plant.true_state().p_ned_m
+    assert math.hypot(p[0], p[1]) < 0.5                                 # RTL: landed at home
+    assert "Disarming motors" in texts(srv)
+
+
+def test_arducopter_refuses_auto_on_the_ground_without_a_takeoff(ardu):
+    srv, link = ardu
+    rows = ardu_rows()[:1] + [(M.MAV_CMD_NAV_WAYPOINT, REL, 0.0, 0.0, 5.0, 0.0, 4.0)]
+    assert upload(srv, link, rows) == M.MAV_MISSION_ACCEPTED
+    assert ardu_mode(srv, link, 4) == ACCEPTED
+    assert command(srv, link, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == ACCEPTED
+    assert ardu_mode(srv, link, 3) == M.MAV_RESULT_FAILED
+    assert "Auto: Missing Takeoff Cmd" in texts(srv) and srv.commander.mode_name() == "GUIDED"
+    rows = ardu_rows()[:2] + [(M.MAV_CMD_DO_JUMP, M.MAV_FRAME_MISSION, 1.0, 2.0, 0.0, 0.0, 0.0)]
+    assert upload(srv, link, rows) == M.MAV_MISSION_ACCEPTED
+    assert command(srv, link, M.MAV_CMD_MISSION_START, 0.0, 0.0) == M.MAV_RESULT_FAILED
+    assert "Mission rejected: item 2 DO_JUMP" in texts(srv) and srv.commander.mode_name() == "GUIDED"

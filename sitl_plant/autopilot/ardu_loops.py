@@ -129,14 +129,20 @@ class ArduOnboard(OnboardLoops):
         attitude controller with the throttle as thrust (boosted); after GUID_TIMEOUT without
         a new target its velocity and acceleration are zeroed (brake and hold)."""
         c, p = self.commander, self.plant
+        ref = c.guided_target
+        if p.t - c.guided_target_t > c.ardu.guid_timeout_s:
+            ref = timed_out(ref)
+        self.fly_ref(ref)
+
+    def fly_ref(self, ref) -> None:
+        """``ref`` (a FlatReference, NaN = not set) through AC_PosControl and the attitude
+        controller: GUIDED's target, or what AUTO flies (``ardu_auto``)."""
+        c, p = self.commander, self.plant
         self._sync()
         s = p.true_state()
         if c.guided_sessions != self._session:
             self._session = c.guided_sessions
             self.pos.reset(s)
-        ref = c.guided_target
-        if p.t - c.guided_target_t > c.ardu.guid_timeout_s:
-            ref = timed_out(ref)
         out = self.pos.update(c.ardu, s, ref, p.dt)
         t = ArduTarget(p.t, out.q_ned_frd, (0.0, 0.0, out.yaw_rate_radps), out.throttle, True)
         thrust, torque, rates = self.att.run(t, s.q_ned_frd, s.omega_frd_radps, s.v_ned_mps, p.dt, p.landed)
@@ -149,6 +155,10 @@ class ArduOnboard(OnboardLoops):
         c, p = self.commander, self.plant
         if c.flies_target:
             self.fly_target()
+            return
+        auto = c.auto_setpoint() if hasattr(c, "auto_setpoint") else None
+        if auto is not None:                 # AUTO's mission (ardu_auto)
+            self.fly_ref(auto)
             return
         self.guided_ref = self.guided_out = None
         if c.armed and c.offboard and isinstance(setpoint, ArduTarget):

@@ -29,7 +29,8 @@ SITL on the wire, as ``sim_vehicle.py`` starts it (docs/ardupilot.md).
 - a peer's HEARTBEAT feeds the GCS failsafe; SET_MODE's custom_mode is the mode number,
   ACKed with command 11 (the message id);
 - the ground station's REQUEST_DATA_STREAM (its stream groups); missions with home at item 0
-  (``missions.ARDUPILOT_RULES``).
+  (``missions.ARDUPILOT_RULES``), flown in AUTO (``ardu_auto``: MAV_CMD_MISSION_START, SET_MODE
+  AUTO), MISSION_CURRENT in EXTENDED_STATUS and MISSION_ITEM_REACHED.
 """
 from __future__ import annotations
 
@@ -40,6 +41,8 @@ from flight_common import frames
 from mavlink_bridge.link import mavlink2 as mavlink
 
 from sitl_plant.autopilot import ardu_guided, ardu_guided_wire as wire
+from sitl_plant.autopilot.ardu_auto import ArduAutoCommander
+from sitl_plant.autopilot.mission_mode import item_reached_encode, mission_current_encode
 from sitl_plant.autopilot.crash_check import ArduCopterOnboard
 from sitl_plant.autopilot.endpoint import TcpEndpoint
 from sitl_plant.autopilot.gcs import GroundProtocols
@@ -53,7 +56,8 @@ _M = mavlink
 _PTGI, _EKF = _M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, wire.EKF_STATUS_REPORT_ID
 # ArduCopter's stream groups (GCS_Mavlink.cpp's STREAM_* lists), of the messages sent here
 DATA_STREAMS = {
-    _M.MAV_DATA_STREAM_EXTENDED_STATUS: (_M.MAVLINK_MSG_ID_SYS_STATUS, _M.MAVLINK_MSG_ID_GPS_RAW_INT, _PTGI),
+    _M.MAV_DATA_STREAM_EXTENDED_STATUS: (_M.MAVLINK_MSG_ID_SYS_STATUS, _M.MAVLINK_MSG_ID_GPS_RAW_INT, _PTGI,
+                                         _M.MAVLINK_MSG_ID_MISSION_CURRENT),
     _M.MAV_DATA_STREAM_POSITION: (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     _M.MAV_DATA_STREAM_RC_CHANNELS: (_M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     _M.MAV_DATA_STREAM_EXTRA1: (_M.MAVLINK_MSG_ID_ATTITUDE,),
@@ -68,6 +72,9 @@ OWN_STREAMS = frozenset({_PTGI, _EKF})
 # or a client waiting for the EKF reads them); on request on the offboard link (gvac offboard
 # speaks the common dialect: an ardupilotmega id would be an unknown message to it)
 GCS_OWN_RATES = {_PTGI: 1.0, _EKF: 1.0}
+# AUTO's reports (sent only with a mission stored / an item reached: ardu_auto, mission_mode):
+# MISSION_CURRENT at EXTENDED_STATUS's rate here (1 Hz), MISSION_ITEM_REACHED repeated after an item
+AUTO_RATES = {_M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0, _M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED: 5.0}
 
 
 def request_data_stream(gp, link, msg) -> bool:
@@ -107,10 +114,11 @@ def _in_guided(commander, decode):
 
 class ArduCopterPersonality(Personality):
     name = "ardupilot"
-    offboard_streams = OFFBOARD_STREAMS
-    gcs_streams = {**GCS_STREAMS, **GCS_OWN_RATES}
+    offboard_streams = {**OFFBOARD_STREAMS, **AUTO_RATES}
+    gcs_streams = {**GCS_STREAMS, **GCS_OWN_RATES, **AUTO_RATES}
     mission_rules = ARDUPILOT_RULES       # item 0: home, as ArduPilot's mission always has it
     _commander = None                     # the commander built (the guided mission items need it)
+    missions = None                       # the mission protocol's store, once it exists (AUTO flies it)
     home = (0.0, 0.0, 0.0)                # where SIM_GPS1_GLTCH's degrees are projected from
 
     @classmethod
@@ -124,8 +132,12 @@ class ArduCopterPersonality(Personality):
                 TcpEndpoint("serial0", options.serial0_port, self.gcs_streams, *ids, 1, stamps)]
 
     def commander(self, settings, hooks: dict):
-        self._commander = ardupilot.ArduCommander(settings, ardupilot.ArduSettings(), **hooks)
+        self._commander = ArduAutoCommander(settings, ardupilot.ArduSettings(), self.home, lambda: self.missions,
+                                            **hooks)
         return self._commander
+
+    def missions_ready(self, missions) -> None:
+        self.missions = missions
 
     def onboard(self, plant, gains, commander):
         return ArduCopterOnboard(plant, gains, commander, self.home)    # SIM_* faults, crash check
@@ -159,7 +171,10 @@ class ArduCopterPersonality(Personality):
         return {_PTGI: lambda mav: wire.position_target_global_int(mav, t_ms(), c, telemetry),
                 _M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: lambda mav: wire.position_target_local_ned(
                     mav, t_ms(), c, telemetry.onboard),
-                _EKF: wire.ekf_status_report}
+                _EKF: wire.ekf_status_report,
+                _M.MAVLINK_MSG_ID_MISSION_CURRENT: lambda mav: mission_current_encode(
+                    mav, self.missions, c.mission_run, c.ardu_mode == ardupilot.AUTO),
+                _M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED: lambda mav: item_reached_encode(mav, c.mission_run, c.now())}
 
     def command_handlers(self, server, link, msg) -> dict:
         """DO_REPOSITION; SET_MESSAGE_INTERVAL and REQUEST_MESSAGE also for this personality's
@@ -182,6 +197,7 @@ class ArduCopterPersonality(Personality):
             server._after_ack.extend(server.telemetry.messages(link.mav, int(p[0])))
             return _M.MAV_RESULT_ACCEPTED
         return {_M.MAV_CMD_DO_REPOSITION: lambda p: wire.reposition(server.commander, msg, p, home),
+                _M.MAV_CMD_MISSION_START: lambda p: server.commander.mission_start(server.plant.landed),
                 _M.MAV_CMD_SET_MESSAGE_INTERVAL: interval, _M.MAV_CMD_REQUEST_MESSAGE: request}
 
     def set_mode_message(self, commander, msg) -> int:

@@ -95,7 +95,7 @@ class MissionRun:
         self.last_reached, self.last_reached_t = -1, -math.inf
         self.reached_log: list[tuple] = []          # (seq, t_s, p_ned, horizontal distance [m])
         self.finished = False
-        self.here = tuple(p_ned)                    # the setpoint the next line starts from
+        self.here = tuple(p_ned)                    # where the vehicle holds between lines
         self.events: list = [("current", legs[0].seq)]     # the first ones, for the commander to take
         first = legs[0]
         if rules.takeoff_inserted and landed and first.command != NAV_TAKEOFF:
@@ -103,21 +103,22 @@ class MissionRun:
             self.phase = "climb"
             self.line = LineTask(self.here, (self.here[0], self.here[1], down), t_s, yaw_rad, self._speeds(first, True))
         else:
-            self.events = self._start(t_s)
+            self.events = self._start(t_s, self.here)
 
     def _speeds(self, leg: Leg, climb: bool = False) -> Speeds:
         r = self.rules
         up = r.takeoff_mps if climb or leg.command == NAV_TAKEOFF else r.up_mps
         return Speeds(leg.speed_mps, r.acc_hor_mps2, up, r.down_mps)
 
-    def _start(self, t_s: float) -> list:
+    def _start(self, t_s: float, p_ned) -> list:
+        """The leg ``k`` from where the vehicle is (inside the last item's radius, not on it)."""
         leg = self.legs[self.k]
         self.current = leg.seq
         if leg.command == NAV_RETURN_TO_LAUNCH and self.rules.rtl_leaves_mission:
             self.phase = "rtl"
             return [("current", leg.seq), ("rtl", leg.seq)]
         self.phase = "fly"
-        self.line = LineTask(self.here, leg.target_ned_m, t_s, self.yaw, self._speeds(leg))
+        self.line = LineTask(tuple(p_ned), leg.target_ned_m, t_s, self.yaw, self._speeds(leg))
         return [("current", leg.seq)]
 
     def _reached(self, t_s: float, p_ned) -> list:
@@ -127,7 +128,7 @@ class MissionRun:
         self.last_reached, self.last_reached_t = leg.seq, t_s
         self.k += 1
         if self.k < len(self.legs):
-            return [("reached", leg.seq)] + self._start(t_s)
+            return [("reached", leg.seq)] + self._start(t_s, p_ned)
         self.phase, self.finished = "done", True
         return [("reached", leg.seq), ("finished", leg.seq)]
 
@@ -138,7 +139,7 @@ class MissionRun:
         if self.phase == "climb":
             if self.line.done(t_s) and abs(p_ned[2] - self.line.target[2]) <= leg.accept_alt_m:
                 self.here = self.line.target
-                return self._start(t_s)
+                return self._start(t_s, p_ned)
         elif self.phase == "fly" and self.line.done(t_s):
             t = leg.target_ned_m
             inside = math.hypot(p_ned[0] - t[0], p_ned[1] - t[1]) <= leg.accept_m if leg.lands \
