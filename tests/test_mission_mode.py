@@ -174,8 +174,8 @@ def ardu_mode(srv, link, mode: int):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("start", ["auto", "mission_start"])
-def test_arducopter_flies_its_mission_in_auto_and_disarms_landed(ardu, start):
+def test_arducopter_flies_its_mission_in_auto_and_disarms_landed(ardu):
+    """Arm in GUIDED, then AUTO (MAV_CMD_MISSION_START: tests/test_mavsdk_auto_mission.py)."""
     srv, link = ardu
     for mid in (M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED):
         link.schedule.set_rate(mid, 5.0, 0)
@@ -185,10 +185,7 @@ def test_arducopter_flies_its_mission_in_auto_and_disarms_landed(ardu, start):
     assert "Arm: Mode not armable" in texts(srv)
     assert ardu_mode(srv, link, 4) == ACCEPTED                  # GUIDED, arm, then AUTO / MISSION_START
     assert command(srv, link, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == ACCEPTED
-    if start == "auto":
-        assert ardu_mode(srv, link, 3) == ACCEPTED
-    else:
-        assert command(srv, link, M.MAV_CMD_MISSION_START, 0.0, 0.0) == ACCEPTED
+    assert ardu_mode(srv, link, 3) == ACCEPTED
     c = srv.commander
     assert c.mode_name() == "AUTO" and srv.telemetry.heartbeat(link.mav).custom_mode == 3
     track, reached, current = fly_until(srv, link, lambda: not c.armed, 90.0)
