@@ -116,10 +116,13 @@ def test_px4_on_the_ground_climbs_before_a_first_waypoint(px4):
     rows = [(M.MAV_CMD_NAV_WAYPOINT, REL, 0.0, 1.0, 6.0, 0.0, 4.0),
             (M.MAV_CMD_NAV_WAYPOINT, REL, 0.0, 1.0, 6.0, 0.0, 4.0)]
     assert upload(srv, link, rows) == M.MAV_MISSION_ACCEPTED
-    assert command(srv, link, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == ACCEPTED
-    # MAVSDK's start_mission: DO_SET_MODE AUTO (4) / MISSION (4)
+    # DO_SET_MODE AUTO (4) / MISSION (4), as MAVSDK's start_mission sends it, taken disarmed:
+    # the mission flies at arming
     assert command(srv, link, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4.0, 4.0) == ACCEPTED
     c = srv.commander
+    assert c.mode_name() == "AUTO.MISSION" and c.mission_run is None
+    assert command(srv, link, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == ACCEPTED
+    assert c.mission_run.phase == "climb"
     track, _, _ = fly_until(srv, link, lambda: c.mission_run.phase == "fly", 10.0, after_s=0.0)
     p = srv.plant.true_state().p_ned_m
     assert abs(p[2] + 4.0) <= 0.8 and math.hypot(p[0], p[1]) < 0.2        # straight up, then
