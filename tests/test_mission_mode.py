@@ -218,3 +218,16 @@ def test_arducopter_refuses_auto_on_the_ground_without_a_takeoff(ardu):
     assert upload(srv, link, rows) == M.MAV_MISSION_ACCEPTED
     assert command(srv, link, M.MAV_CMD_MISSION_START, 0.0, 0.0) == M.MAV_RESULT_FAILED
     assert "Mission rejected: item 2 DO_JUMP" in texts(srv) and srv.commander.mode_name() == "GUIDED"
+
+
+def test_the_landing_descends_fast_high_and_at_the_land_speed_low():
+    from sitl_plant.autopilot.ardu_auto import auto_rules
+    from sitl_plant.autopilot.ardupilot import ArduSettings
+    from sitl_plant.autopilot.mission_mode import land_speed
+    from sitl_plant.autopilot.px4_commands import PX4_AUTO
+    # PX4: MPC_Z_V_AUTO_DN 1.5 above MPC_LAND_ALT1 10 m, MPC_LAND_SPEED 0.7 below ALT2 5 m, linear
+    assert [land_speed(PX4_AUTO, h, 0.7) for h in (20.0, 10.0, 7.5, 5.0, 1.0)] == \
+        pytest.approx([1.5, 1.5, 1.1, 0.7, 0.7])
+    # ArduCopter: WPNAV_SPEED_DN 1.5 above LAND_ALT_LOW 10 m, LAND_SPEED 0.5 below
+    ardu = auto_rules(ArduSettings())
+    assert [land_speed(ardu, h, 0.5) for h in (10.5, 9.5)] == [1.5, 0.5]

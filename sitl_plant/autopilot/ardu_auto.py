@@ -10,8 +10,8 @@ mode_auto.cpp, AP_Mission and GCS_MAVLink_Copter.cpp run it:
 - armed on the ground, a mission whose first item is not NAV_TAKEOFF is refused: "Auto: Missing
   Takeoff Cmd" (ModeAuto::init), the mode unchanged (MAV_RESULT_FAILED, as a failed set_mode);
 - WPNAV_SPEED (10 m/s), WPNAV_ACCEL (2.5 m/s²), WPNAV_SPEED_UP / _DN (2.5 / 1.5 m/s), the take-off
-  at WPNAV_SPEED_UP, WPNAV_RADIUS (2 m; ArduCopter ignores a waypoint's param2), LAND_SPEED
-  (0.5 m/s) for the whole descent (its LAND_SPEED_HIGH stage above LAND_ALT_LOW left out);
+  at WPNAV_SPEED_UP, WPNAV_RADIUS (2 m; ArduCopter ignores a waypoint's param2), the descent at
+  LAND_SPEED_HIGH (0: WPNAV_SPEED_DN) above LAND_ALT_LOW (10 m), LAND_SPEED (0.5 m/s) below;
 - an item the SITL cannot fly refuses the mode ("Mission rejected: item N NAME"; decision: ArduCopter
   would fly up to it);
 - the end (``exit_mission``): landed, disarm at once; in the air, loiter at the last place in
@@ -36,7 +36,7 @@ NAN3 = (math.nan, math.nan, math.nan)
 def auto_rules(a) -> AutoRules:
     """ArduCopter's mission speeds from its settings (``ardupilot.ArduSettings``)."""
     return AutoRules(ARDUCOPTER_PLAN, a.wpnav_accel_mps2, a.speed_up_mps, a.speed_dn_mps, a.speed_up_mps,
-                     takeoff_inserted=False, rtl_leaves_mission=False)
+                     takeoff_inserted=False, rtl_leaves_mission=False, land_alt1_m=10.0, land_alt2_m=10.0)
 
 
 class ArduAutoCommander(ArduCommander):

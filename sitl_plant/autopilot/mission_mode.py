@@ -18,8 +18,10 @@ AP_Mission):
   is not a take-off climbs in place first, to the first item's altitude (at least
   MIS_TAKEOFF_ALT 2.5 m), as v1.15's mission takes off before its first waypoint;
   ArduCopter refuses such a mission on the ground ("Auto: Missing Takeoff Cmd");
-- NAV_LAND flies to its place at the altitude it has, descends at the land speed, and is
-  reached when the land detector says landed; NAV_RETURN_TO_LAUNCH: PX4 leaves the mission for
+- NAV_LAND flies to its place at the altitude it has, descends (``land_speed``: PX4's
+  MPC_Z_V_AUTO_DN 1.5 m/s above MPC_LAND_ALT1 10 m, MPC_LAND_SPEED 0.7 m/s below MPC_LAND_ALT2
+  5 m, linear between; ArduCopter's WPNAV_SPEED_DN above LAND_ALT_LOW 10 m, LAND_SPEED below),
+  and is reached when the land detector says landed; NAV_RETURN_TO_LAUNCH: PX4 leaves the mission for
   AUTO.RTL (no MISSION_ITEM_REACHED for it, as MAVSDK's mission plugin expects); ArduCopter
   flies it inside AUTO as the reader's leg: home at the altitude it has, then land (its RTL_ALT
   climb left out);
@@ -63,6 +65,20 @@ class AutoRules:
     takeoff_mps: float               # MPC_TKO_SPEED / WPNAV_SPEED_UP
     takeoff_inserted: bool           # PX4: on the ground, a climb before a first item that is no take-off
     rtl_leaves_mission: bool         # PX4: NAV_RETURN_TO_LAUNCH switches to AUTO.RTL
+    land_alt1_m: float = 10.0        # MPC_LAND_ALT1 / LAND_ALT_LOW: above it, the descent at ``down_mps``
+    land_alt2_m: float = 5.0         # MPC_LAND_ALT2 (ArduCopter: = ALT1): below it, the land speed
+
+
+def land_speed(rules: AutoRules, height_m: float, slow_mps: float) -> float:
+    """The descent's speed at ``height_m`` above the ground: ``down_mps`` above ALT1, the land
+    speed below ALT2, linear between (PX4's ``math::gradual`` in FlightTaskAuto's landing;
+    ArduCopter's LAND_SPEED_HIGH = WPNAV_SPEED_DN above LAND_ALT_LOW, LAND_SPEED below)."""
+    lo, hi = rules.land_alt2_m, rules.land_alt1_m
+    if height_m <= lo:
+        return slow_mps
+    if height_m >= hi:
+        return max(rules.down_mps, slow_mps)
+    return slow_mps + (height_m - lo) / (hi - lo) * (max(rules.down_mps, slow_mps) - slow_mps)
 
 
 def command_name(command: int) -> str:
@@ -96,6 +112,7 @@ class MissionRun:
         self.reached_log: list[tuple] = []          # (seq, t_s, p_ned, horizontal distance [m])
         self.finished = False
         self.here = tuple(p_ned)                    # where the vehicle holds between lines
+        self.p_last = tuple(p_ned)                  # the vehicle at the last update
         self.events: list = [("current", legs[0].seq)]     # the first ones, for the commander to take
         first = legs[0]
         if rules.takeoff_inserted and landed and first.command != NAV_TAKEOFF:
@@ -135,6 +152,7 @@ class MissionRun:
     def update(self, t_s: float, p_ned, landed: bool) -> list:
         """Advance on the vehicle's position; the events: ("current" | "reached" | "rtl" |
         "finished", seq)."""
+        self.p_last = tuple(p_ned)
         leg = self.legs[min(self.k, len(self.legs) - 1)]
         if self.phase == "climb":
             if self.line.done(t_s) and abs(p_ned[2] - self.line.target[2]) <= leg.accept_alt_m:
@@ -159,7 +177,8 @@ class MissionRun:
             return self.line.at(t_s)
         if self.phase == "descend" or (self.phase == "done" and self.legs[-1].lands):
             x, y = self.here[0], self.here[1]
-            return FlatReference((x, y, math.nan), (math.nan, math.nan, land_speed_mps), NAN3, yaw_rad=self.yaw)
+            vz = land_speed(self.rules, -self.p_last[2], land_speed_mps)     # the ground at down = 0
+            return FlatReference((x, y, math.nan), (math.nan, math.nan, vz), NAN3, yaw_rad=self.yaw)
         return FlatReference(self.here, ZERO3, ZERO3, yaw_rad=self.yaw, yaw_rate_radps=math.nan)
 
 
