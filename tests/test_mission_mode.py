@@ -231,3 +231,27 @@ def test_the_landing_descends_fast_high_and_at_the_land_speed_low():
     # ArduCopter: WPNAV_SPEED_DN 1.5 above LAND_ALT_LOW 10 m, LAND_SPEED 0.5 below
     ardu = auto_rules(ArduSettings())
     assert [land_speed(ardu, h, 0.5) for h in (10.5, 9.5)] == [1.5, 0.5]
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_mission_set_current_in_flight_goes_on_from_that_item(autopilot):
+    srv, link = server(autopilot), FakeLink()
+    try:
+        head = [] if autopilot == "px4" else ardu_rows()[:1]        # ArduCopter's home, item 0
+        rows = head + [(M.MAV_CMD_NAV_TAKEOFF, REL, 0.0, 0.0, 0.0, 0.0, 3.0),
+                       (M.MAV_CMD_NAV_WAYPOINT, REL, 0.0, 0.0, 8.0, 0.0, 3.0),
+                       (M.MAV_CMD_NAV_WAYPOINT, REL, 0.0, 0.0, 0.0, 8.0, 3.0)]
+        assert upload(srv, link, rows) == M.MAV_MISSION_ACCEPTED
+        if autopilot == "ardupilot":
+            assert ardu_mode(srv, link, 4) == ACCEPTED
+            assert command(srv, link, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == ACCEPTED
+        assert command(srv, link, M.MAV_CMD_MISSION_START, 0.0, 0.0) == ACCEPTED
+        c, first = srv.commander, len(head)
+        fly_until(srv, link, lambda: c.mission_run.current == first + 1, 15.0, after_s=0.0)
+        last = first + 2
+        srv.on_message(link, decoded_from(CLIENT, CLIENT.mission_set_current_encode(1, 1, last)))
+        srv.physics_step()
+        assert c.mission_run.current == last
+        assert c.mission_run.line.target == pytest.approx((0.0, 8.0, -3.0), abs=0.02)   # 1e-7 deg: 1 cm
+    finally:
+        srv.close()

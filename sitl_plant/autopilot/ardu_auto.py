@@ -14,6 +14,7 @@ mode_auto.cpp, AP_Mission and GCS_MAVLink_Copter.cpp run it:
   LAND_SPEED_HIGH (0: WPNAV_SPEED_DN) above LAND_ALT_LOW (10 m), LAND_SPEED (0.5 m/s) below;
 - an item the SITL cannot fly refuses the mode ("Mission rejected: item N NAME"; decision: ArduCopter
   would fly up to it);
+- MISSION_SET_CURRENT in flight: on from that item at once (AP_Mission::set_current_cmd);
 - the end (``exit_mission``): landed, disarm at once; in the air, loiter at the last place in
   AUTO.
 """
@@ -110,8 +111,14 @@ class ArduAutoCommander(ArduCommander):
     def update(self, landed: bool) -> None:
         self.landed_now = landed
         super().update(landed)
-        run = self.mission_run
+        run, store = self.mission_run, self.missions()
         if run is not None and self.ardu_mode == AUTO and self.armed:
+            if not run.finished and store is not None and store.current != run.current:
+                self.mission_run = None             # MISSION_SET_CURRENT: on from that item
+                legs = self._plan()
+                if legs is not None:
+                    self._start_run(legs)
+                return
             self.mission_events(run.update(self.now(), self.where().p_ned_m, landed))
 
     def mission_events(self, events) -> None:

@@ -36,8 +36,9 @@ Read in PX4-Autopilot (the v1.14/v1.15 line's stored copies):
   is at the start, and PX4's skipping of DO_ items it does not act on is not followed: only
   DO_CHANGE_SPEED and DO_LAND_START are passed over). Armed, the mission starts at its current
   item (MISSION_SET_CURRENT), or at its first once finished; disarmed, the mode is taken and
-  the mission flies at arming. Leaving the mode pauses it: back in AUTO.MISSION it starts
-  afresh from the item that was current.
+  the mission flies at arming. MISSION_SET_CURRENT in flight: on from that item at once.
+  Leaving the mode pauses it: back in AUTO.MISSION it starts afresh from the item that was
+  current.
 """
 from __future__ import annotations
 
@@ -278,8 +279,11 @@ class Px4Commander(Commander):
     def update(self, landed: bool) -> None:
         self.landed_now = landed
         super().update(landed)
-        run = self.mission_run
+        run, store = self.mission_run, self.missions()
         if run is not None and self.mode == MISSION and self.armed:
+            if not run.finished and store is not None and store.current != run.current:
+                self._start_run()               # MISSION_SET_CURRENT: on from that item, as PX4 goes
+                return
             self.mission_events(run.update(self.now(), self.where().p_ned_m, landed))
         if self.armed and not landed:
             why = self.fence.check(self.now(), self.where().p_ned_m)
