@@ -255,3 +255,12 @@ def test_mission_set_current_in_flight_goes_on_from_that_item(autopilot):
         assert c.mission_run.line.target == pytest.approx((0.0, 8.0, -3.0), abs=0.02)   # 1e-7 deg: 1 cm
     finally:
         srv.close()
+
+
+def test_px4_mission_mode_with_a_nan_field_is_counted_and_denied(px4):
+    srv, link = px4
+    assert upload(srv, link, px4_rows()) == M.MAV_MISSION_ACCEPTED
+    assert command(srv, link, M.MAV_CMD_DO_SET_MODE, NAN, 4.0, 4.0) == M.MAV_RESULT_DENIED
+    assert command(srv, link, M.MAV_CMD_MISSION_START, NAN, 0.0) == M.MAV_RESULT_DENIED
+    assert srv.count.invalid_field == 1 and not srv.commander.armed
+    assert srv.commander.mode_name() == "AUTO.LOITER"

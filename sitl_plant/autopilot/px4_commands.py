@@ -119,7 +119,7 @@ class Px4Commander(Commander):
 
     # ------------------------------------------------------------------ AUTO.MISSION
     def request_mode(self, base_mode: float, main: float, sub: float) -> int:
-        if all(math.isfinite(v) for v in (main, sub)) and (int(main), int(sub)) == MISSION \
+        if all(math.isfinite(v) for v in (base_mode, main, sub)) and (int(main), int(sub)) == MISSION \
                 and int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return self.mission_mode()
         return super().request_mode(base_mode, main, sub)
