@@ -264,3 +264,16 @@ def test_px4_mission_mode_with_a_nan_field_is_counted_and_denied(px4):
     assert command(srv, link, M.MAV_CMD_MISSION_START, NAN, 0.0) == M.MAV_RESULT_DENIED
     assert srv.count.invalid_field == 1 and not srv.commander.armed
     assert srv.commander.mode_name() == "AUTO.LOITER"
+
+
+def test_px4_leaves_the_mission_for_auto_rtl_at_a_return_item(px4):
+    srv, link = px4
+    rows = [(M.MAV_CMD_NAV_TAKEOFF, REL, 0.0, 0.0, 0.0, 0.0, 2.0),
+            (M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_FRAME_MISSION, 0.0, 0.0, 0.0, 0.0, 0.0)]
+    assert upload(srv, link, rows) == M.MAV_MISSION_ACCEPTED
+    assert command(srv, link, M.MAV_CMD_MISSION_START, 0.0, 0.0) == ACCEPTED
+    c = srv.commander
+    run = c.mission_run
+    fly_until(srv, link, lambda: c.mode_name() != "AUTO.MISSION", 10.0, after_s=0.0)
+    assert c.mode_name() == "AUTO.RTL" and c.armed
+    assert [r[0] for r in run.reached_log] == [0] and run.current == 1       # the RTL item: current, not reached
