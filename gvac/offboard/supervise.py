@@ -5,13 +5,16 @@ injected clock, so that they are tested without sockets or the wall clock):
   ``IMPLAUSIBLE_RUN`` samples in a row refused as physically implausible by the state
   assembler), a lost HEARTBEAT (none for ``heartbeat_lost_s`` while the vehicle's telemetry is
   quiet too, or for ``HEARTBEAT_FLOWING`` times that while it still flows: PX4 and ArduCopter
-  send one each second; see ``LinkWatch.link_lost``), and an autopilot that rebooted (``RebootWatch``: its telemetry clock went
-  back by more than ``REBOOT_BACK_MS``, confirmed by ``REBOOT_CONFIRM`` samples);
+  send one each second; see ``LinkWatch.link_lost``), and an autopilot that rebooted
+  (``RebootWatch``: its telemetry clock went back by more than ``REBOOT_BACK_MS``, confirmed by
+  ``REBOOT_CONFIRM`` samples);
 - ``RateMeter``: the state samples per second of telemetry time received during the pre-stream;
   ``needed_rate_hz``: what the controller needs (the rule below);
 - ``LawWatch``: the law's command non-finite for ``LAW_DEAD_S`` of telemetry time.
 - ``ControlWatch``: a path's position far from the path (and, if given a limit, the attitude
-  far from the law's reference) for ``LOST_FOR_S``: the law has lost the vehicle (land).
+  far from the law's reference) for ``LOST_FOR_S``: the law has lost the vehicle (land); the
+  vehicle's own rates and tilt beyond ``UNCONTROLLED_*``: beyond control (a forced disarm when
+  it tumbles, is turned over or falls spinning; else land).
 
 The rate rule: the state rate received must be at least 1/dt_max_s of the controller's
 parameters (a longer gap is clamped by the law's step clock, and then the law integrates with
@@ -68,8 +71,8 @@ class LinkWatch:
         """No HEARTBEAT from the vehicle for ``heartbeat_lost_s`` (3 s, MAVSDK's rule) while its
         telemetry is as quiet; while its telemetry still flows, for ``HEARTBEAT_FLOWING`` times
         that (9 s). A link that drops one datagram in five loses three 1 Hz heartbeats in a row
-        in one 3 s window of 125 (0.2³), and a real-time flight of 30 s then ended with its
-        telemetry arriving at 125 Hz; nine in a row is one window in 2·10⁶. Telemetry counts
+        in one 3 s window of 125 (0.2³), and a real-time test flight then ended with its
+        telemetry still arriving at 125 Hz; nine in a row is one window in 2·10⁶. Telemetry counts
         only from the vehicle's own source (the source lock), so a rival's stream keeps
         nothing alive, and a silent link is still judged at 3 s."""
         silent = self.heartbeat.silence_s()
@@ -220,8 +223,8 @@ class ControlWatch:
         """Why the vehicle itself is beyond control for ``uncontrolled_for_s``, or None. ``kill``
         is set when it tumbles, is turned over or falls spinning (a land cannot help); a spin
         alone (no tumble, not turned over, not falling) is judged too, but leaves ``kill``
-        False: land it. A sample
-        that is not finite is not judged (the state assembler's and the stale watch's part)."""
+        False: land it. A sample that is not finite is not judged (the state assembler's and
+        the stale watch's part)."""
         p, q, r = state.omega_frd_radps
         qw, qx, qy, qz = state.q_ned_frd
         tilt = math.acos(min(max(1.0 - 2.0 * (qx * qx + qy * qy), -1.0), 1.0))     # body z from down
