@@ -56,3 +56,9 @@ def test_a_sagging_pack_is_reported_as_its_formula_gives_it():
     assert s.battery_remaining == b.battery_remaining == round(100 * pack.soc) and pack.soc < 0.8
     assert all(abs(c - v * 250) <= 1 for c in b.voltages[:4]) and b.voltages[4] == 65535    # mV per cell
     assert b.current_consumed == pytest.approx(p / v * 2.0 / 3.6, rel=0.02)   # mA·h
+
+
+def test_a_pack_of_more_than_ten_cells_reports_the_rest_in_voltages_ext():
+    f = FaultParams(kind="battery", cells=12, capacity_ah=5.0, internal_resistance_ohm=0.05, state_of_charge=1.0)
+    _, b = _messages(Plant(V, faults=(f,)))
+    assert list(b.voltages) == [4200] * 10 and list(b.voltages_ext) == [4200, 4200, 0, 0]   # 12 × 4.2 V at rest

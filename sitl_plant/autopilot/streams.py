@@ -241,10 +241,11 @@ class Telemetry:
     def _battery(self, mav):
         v, i, soc, drawn, cells = self._pack()
         cell = int(round(v * 1000 / cells))
+        cells_mv = [cell] * cells + [65535] * max(10 - cells, 0)     # cells 11–14: voltages_ext
         return mav.battery_status_encode(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
-                                         2500, [cell] * cells + [65535] * (10 - cells), int(round(i * 100)),
+                                         2500, cells_mv[:10], int(round(i * 100)),
                                          -1 if drawn is None else int(round(drawn * 1000)), -1,
-                                         int(round(soc * 100)))
+                                         int(round(soc * 100)), voltages_ext=(cells_mv[10:] + [0] * 4)[:4])
 
     def _gps_raw(self, mav):
         s = self.measurement()
