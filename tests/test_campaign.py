@@ -105,6 +105,7 @@ def test_chunking_and_two_workers_give_the_same_rows(one_worker, tmp_path):
     assert rows(tmp_path / "out") == rows(tmp / "out")
 
 
+@pytest.mark.slow
 def test_a_killed_campaign_resumes_to_the_same_rows_and_refuses_a_changed_file(one_worker, tmp_path):
     tmp, _ = one_worker
     path = write_campaign(tmp_path, "c.yaml", chunk=1)

@@ -92,6 +92,7 @@ def test_a_ground_station_connect_sequence(tmp_path):
     assert stats["rejected"] == 1 and c["invalid_field"] == 1 and c["params_set"] == 1   # the NaN set
 
 
+@pytest.mark.slow
 def test_a_param_set_takes_effect_in_flight(tmp_path, vehicle):
     """MC_ROLLRATE_P changed by PARAM_SET before a lockstep rates flight: the flight equals the
     in-process run with that gain (the SITL's rate loop and the in-process one both read it)."""

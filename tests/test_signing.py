@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from mavlink_bridge.link import codec, setup_signing
 from figures import HOVER_BOUND
 from sitl_helpers import ROOT, Sitl, mavutil
@@ -79,6 +81,7 @@ def test_our_own_frame_sent_back_is_refused():
     assert decoded(receiver(), cmd.pack(signer(sysid=1, compid=1))) == ["BAD_DATA"]
 
 
+@pytest.mark.slow
 def test_an_attacker_during_a_signed_flight_changes_nothing(tmp_path):
     key = tmp_path / "key"
     key.write_text(KEY.hex())
