@@ -9,7 +9,7 @@ import pytest
 
 from flight_common import frames
 from tests.test_personality import FakeLink, decoded_from, server
-from tests.test_px4_offboard import CLIENT, M, command, texts
+from tests.test_px4_offboard import CLIENT, M, command, px4, texts  # noqa: F401 (px4: a fixture)
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -64,15 +64,6 @@ def px4_rows():
             (M.MAV_CMD_NAV_WAYPOINT, REL, 0.0, 0.5, 12.0, 12.0, 5.0),
             (M.MAV_CMD_NAV_LOITER_TIME, REL, 2.0, 0.0, 2.0, 2.0, 4.0),
             (M.MAV_CMD_NAV_LAND, REL, 0.0, 0.0, 2.0, 2.0, 0.0)]
-
-
-@pytest.fixture
-def px4():
-    srv = server("px4")
-    srv.said = []
-    srv.say = srv.said.append
-    yield srv, FakeLink()
-    srv.close()
 
 
 @pytest.mark.slow

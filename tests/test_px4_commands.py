@@ -9,20 +9,11 @@ import pytest
 from flight_common import frames
 from sitl_plant.autopilot.orbit import ACCEL_MAX_MPS2, sanitize
 from sitl_plant.autopilot.px4_goto import LineTask, Speeds, line_speed
-from tests.test_personality import FakeLink, decoded_from, server
-from tests.test_px4_offboard import CLIENT, M, command, fly, texts
+from tests.test_personality import decoded_from
+from tests.test_px4_offboard import CLIENT, M, command, fly, px4, texts  # noqa: F401 (px4: a fixture)
 
 NAN = math.nan
 ACCEPTED = M.MAV_RESULT_ACCEPTED
-
-
-@pytest.fixture
-def px4():
-    srv = server("px4")
-    srv.said = []
-    srv.say = srv.said.append
-    yield srv, FakeLink()
-    srv.close()
 
 
 def command_int(srv, link, cmd, p1, p2, p3, p4, lat, lon, alt, frame=M.MAV_FRAME_GLOBAL_INT):
