@@ -376,8 +376,9 @@ def test_fly_the_article_scenario_on_ardupilot_in_lockstep(tmp_path):
     errs = {c: v["max_abs_after_settle"] for c, v in met["channels"].items()}
     print("ArduPilot, lockstep over TCP, max |e| after 10 s:", errs, "transport:", met["transport"])
     t = met["transport"]
-    # first that it was lockstep throughout (a partner silent for 0.5 s sends the SITL back to
+    # first that it was lockstep throughout (a partner silent for --lockstep-wait sends the SITL back to
     # real-time pacing: seen at load average 10, 101 late, 0.3× real time, roll 2.5e-2 rad)
+    assert t["lockstep_fallbacks"] == 0
     assert t["cycles"] == 7501 and t["late_or_missing_setpoints"] == 0 and t["rejected_messages"] == 0
     # then within 1.5× of docs/ardupilot.md's figures (9.5e-4 m; 6.4e-3, 6.8e-3, 2.1e-3 rad): the
     # lockstep flight is deterministic (tests/figures.py); issue 10's bounds were 5e-3 / 3e-2

@@ -178,3 +178,12 @@ def test_a_broken_yaml_names_its_line_and_column(tmp_path):
     line = r.stderr.strip()
     assert line.count("\n") == 0 and f"{bad}: line 4, column 1: not valid YAML" in line, r.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("cmd", [["fly", "--out", "o"], ["sitl", "--max-time", "1"]])
+def test_a_lockstep_wait_not_above_zero_is_refused_before_any_process(cmd, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "gvac", *cmd, "--lockstep", "--lockstep-wait", "0"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "--lockstep-wait: must be > 0 s, got 0.0" in r.stderr
+    assert not (tmp_path / "o").exists()

@@ -134,6 +134,31 @@ def test_a_silent_partner_puts_lockstep_in_real_time_after_the_wait_and_back():
     assert back[2] == pytest.approx(0.400, abs=0.0015)
 
 
+class DescheduledAfterSelect(ScriptedSitl):
+    """The SITL loses 0.6 s just after its select() for sample 200's answer timed out: the
+    answer (10 ms late) waits in the socket meanwhile."""
+
+    def poll(self, timeout: float) -> None:
+        if timeout > 0.0 and self.pacer.waiting_ms == 200 and not getattr(self, "held", False):
+            self.held, self.polls = True, self.polls + 1
+            self.clock.t += timeout + 0.6
+            return
+        super().poll(timeout)
+
+
+def test_an_answer_that_arrived_while_the_sitl_itself_stalled_keeps_lockstep():
+    """The wait measures the partner's silence: after 0.65 s of clock without a read, what is
+    waiting in the socket is read before the SITL falls back to real time; it was the answer,
+    so the run stays lockstep, none late."""
+    clock = FakeClock()
+    srv = DescheduledAfterSelect(clock, answer=lambda stamp: 0.01 if stamp == 200 else 0.0001,
+                                 lockstep=True, wait_s=0.5)
+    fly(srv, 0.4)
+    assert srv.held and srv.count.lockstep_missed == 0 and not srv.pacer.degraded
+    assert srv.samples.late_or_missing == 0 and srv.texts == []
+    assert srv.samples.cycles == len(srv.sent) - len(srv.pending) and len(srv.sent) >= 100
+
+
 def test_a_partner_never_seen_is_waited_for_without_falling_back():
     clock = FakeClock()
     srv = ScriptedSitl(clock, answer=lambda stamp: None, lockstep=True, wait_s=0.5)

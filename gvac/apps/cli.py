@@ -130,6 +130,7 @@ def cmd_sitl(args) -> int:
     from gvac.sim.flight import make_plant
 
     _positive("--physics-rate", args.physics_rate)
+    _positive("--lockstep-wait", args.lockstep_wait, "s")
     vehicle = config.load("vehicle", args.vehicle)
     scen = config.load("scenario", args.scenario)
 
@@ -140,6 +141,7 @@ def cmd_sitl(args) -> int:
     gcs = None if args.gcs == "off" else _hostport(args.gcs)
     opts = SitlOptions(offboard_remote=_hostport(args.offboard), offboard_local_port=args.offboard_local_port,
                        gcs_remote=gcs, gcs_local_port=args.gcs_local_port, lockstep=args.lockstep,
+                       lockstep_wait_s=args.lockstep_wait,
                        loss_timeout_s=args.loss_timeout, signing_key=_signing_key(args.signing_key),
                        stats_out=Path(args.stats_out) if args.stats_out else None,
                        max_sim_time_s=args.max_time, verbose=args.verbose,

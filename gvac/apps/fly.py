@@ -104,6 +104,7 @@ def link_port(args, ap: bool) -> int:
 
 def plan(args, out: Path, port: int, sitl_target: int, ap: bool) -> Plan:
     mode = "--lockstep" if args.lockstep else "--realtime"
+    wait = ["--lockstep-wait", str(args.lockstep_wait)] if args.lockstep else []
     spin = ["--spin-ms", "2"] if args.lockstep and (os.cpu_count() or 1) >= 2 else []
     common = ["--scenario", str(args.scenario), "--vehicle", str(args.vehicle)]
     if args.physics_rate:
@@ -112,7 +113,7 @@ def plan(args, out: Path, port: int, sitl_target: int, ap: bool) -> Plan:
              ["--offboard", f"127.0.0.1:{sitl_target}", "--offboard-local-port", "0"])
     sitl_cmd = [sys.executable, "-m", "gvac", "sitl", mode, *common, *links,
                 "--gcs", "127.0.0.1:14550", "--gcs-local-port", "0",
-                "--stats-out", str(out / "sitl_stats.json"), *spin]
+                "--stats-out", str(out / "sitl_stats.json"), *spin, *wait]
     url = f"tcp:127.0.0.1:{port}" if ap else f"udpin:127.0.0.1:{port}"
     off_cmd = [sys.executable, "-m", "gvac", "offboard", *common, "--controller", str(args.controller),
                "--output", args.output, "--connect", url, "--out", str(out), *spin]
@@ -192,6 +193,7 @@ def transport_of(stats: dict, args, scen, wall) -> dict:
         "latency_ms_p50": stats["latency_ms_p50"], "latency_ms_p99": stats["latency_ms_p99"],
         "real_time_factor": scen.duration_s / wall if wall else None,
         "rejected_messages": stats["rejected"],
+        "lockstep_fallbacks": stats["counters"]["lockstep_missed"],
         "setpoints": {k: stats["counters"][k] for k in ("setpoints_applied", "reordered", "duplicate",
                                                         "from_future")},
     }
@@ -235,6 +237,8 @@ def fly(args) -> int:
     ap = getattr(args, "autopilot", "px4") == "ardupilot"
     if ap and args.output != "rates":
         raise ConfigError("--autopilot ardupilot needs --output rates: ArduPilot has no torque input")
+    if not args.lockstep_wait > 0.0:
+        raise ConfigError(f"command line: --lockstep-wait: must be > 0 s, got {args.lockstep_wait}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("metrics.json", "sitl_stats.json", "flight.ulg"):   # a previous flight's: not this one's

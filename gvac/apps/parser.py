@@ -5,6 +5,8 @@ import argparse
 
 from gvac.common.config import CONFIG_DIR_ENV
 
+FLY_LOCKSTEP_WAIT_S = 2.0     # gvac fly --lockstep: the SITL's wait for a setpoint before real time
+
 
 def version() -> str:
     """The installed distribution's version (pyproject.toml's), else the package's own."""
@@ -164,6 +166,10 @@ def _add_fly_parser(sub) -> argparse.ArgumentParser:
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true", default=True, help="deterministic (default)")
     clock.add_argument("--realtime", action="store_false", dest="lockstep")
+    p.add_argument("--lockstep-wait", type=float, default=FLY_LOCKSTEP_WAIT_S, metavar="S",
+                   help=f"lockstep: the SITL waits this long (wall) for a setpoint before it falls back to "
+                        f"real time (default {FLY_LOCKSTEP_WAIT_S:g} s: fly watches the controller itself, so "
+                        f"a stall of it on a busy machine keeps the run deterministic; gvac sitl: 0.5)")
     p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
                    help="the SITL's personality (ardupilot: --output rates; the link is TCP SERIAL1)")
     p.add_argument("--port", type=int, default=None,
@@ -201,6 +207,9 @@ def _add_sitl_parser(sub) -> argparse.ArgumentParser:
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true", help="advance only when the setpoint arrives")
     clock.add_argument("--realtime", action="store_false", dest="lockstep", help="physics on the wall clock (default)")
+    p.add_argument("--lockstep-wait", type=float, default=0.5, metavar="S",
+                   help="lockstep: a partner silent this long (wall) sends the plant to real-time pacing, so that "
+                        "the offboard-loss failsafe can act (default 0.5 s)")
     p.add_argument("--offboard", default=Unset("127.0.0.1:14540"), metavar="HOST:PORT",
                    help="where the offboard link sends (PX4: 14540)")
     p.add_argument("--offboard-local-port", type=int, default=UnsetInt(14580), metavar="PORT",

@@ -192,6 +192,10 @@ class Pacer:
             return
         waited = self.clock.now() - self.wait_started
         if self.partner_seen and waited >= self.wait_s:
+            srv.poll(0.0)          # what arrived while this process itself was descheduled counts
+            if self.waiting_ms is None:
+                srv.physics_step()
+                return
             srv.count.lockstep_missed += 1
             self.degraded = True
             self.waiting_ms = None

@@ -92,6 +92,9 @@ class FleetLockstep:
         if not self.awaits(srv):
             p.waiting_ms = None
         elif self.clock.now() - p.wait_started >= p.wait_s:
+            srv.poll(0.0)              # what arrived while this process was descheduled counts
+            if p.waiting_ms is None:
+                return
             srv.count.lockstep_missed += 1
             p.degraded, p.waiting_ms = True, None
             if srv.commander.armed:
