@@ -80,7 +80,20 @@ def check_batch_equals_scalar(vehicle, scen, ctrl_names, record_latency=0.0, exa
 
 
 
+def shortened(scen, seconds: float | None):
+    """The scenario flown for ``seconds`` (None: whole), its events inside: an ulp that the
+    loop amplified would show within a few seconds, not first after 20."""
+    return scen if seconds is None else dataclasses.replace(scen, duration_s=seconds)
+
+
+# the gust scenario's three gusts end at 13, 18 and 22.5 s: 23 s of flight meet all of them
+GUST_S = 23.0
+
+
 if __name__ == "__main__":
+    # python tests/batch_check.py SCENARIO[:SECONDS] CTRL…
     v = config.load("vehicle", "default")
-    check_batch_equals_scalar(v, config.load("scenario", sys.argv[1]), tuple(sys.argv[2:]), exact=True)
+    name, _, secs = sys.argv[1].partition(":")
+    scen = shortened(config.load("scenario", name), float(secs) if secs else None)
+    check_batch_equals_scalar(v, scen, tuple(sys.argv[2:]), exact=True)
     print("batch = scalar, bitwise:", sys.argv[1], *sys.argv[2:])

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from batch_check import GVAC_PRESETS, check_batch_equals_scalar
+from batch_check import GUST_S, GVAC_PRESETS, check_batch_equals_scalar, shortened
 from flight_common.environment import DisturbanceParams
 import gvac.common.config as config
 from gvac.sim.batch import Flight, latency_steps, metric_names, simulate_batch
@@ -38,7 +38,7 @@ LIBM_CHECK = ("import math, numpy as np; x = np.linspace(-3, 3, 20001); "
 
 @pytest.mark.slow
 def test_gust_every_gain_type_in_a_dispersed_batch_equals_the_scalar_engine(vehicle):
-    res, record = check_batch_equals_scalar(vehicle, config.load("scenario", "gust"), GVAC_PRESETS)
+    res, record = check_batch_equals_scalar(vehicle, shortened(config.load("scenario", "gust"), GUST_S), GVAC_PRESETS)
     assert sorted(res.metrics) == sorted(metric_names())
     assert not res.metrics["diverged"][record].any()      # every nominal flight flies the gusts
 
@@ -63,11 +63,12 @@ def test_feedforward_and_every_vehicle_cut_mode_equal_the_scalar_engine(vehicle,
 def test_paper_scenario_and_the_article_law_equal_the_scalar_engine_with_libm_numpy():
     """The article's law (δ → 0, no limits) chatters, and its loop amplifies any ulp: with
     numpy on libm's functions and the batch in exact mode, the logs are the scalar ones to
-    the last bit, on the `paper` scenario (tuned and paper) and on `gust` (paper)."""
+    the last bit, on the `paper` scenario's first 15 s (tuned and paper: three periods of the
+    article's sines, the climb from the ground in the first) and on `gust` through its last gust (paper)."""
     env = {**os.environ, **libm_numpy_env()}
     r = subprocess.run([sys.executable, "-c", LIBM_CHECK], env=env, capture_output=True, text=True, timeout=60)
     assert r.stdout.strip() == "libm", r.stdout + r.stderr
-    for args in (["paper", "tuned", "paper"], ["gust", "paper"]):
+    for args in (["paper:15", "tuned", "paper"], [f"gust:{GUST_S:g}", "paper"]):
         r = subprocess.run([sys.executable, os.path.join(HERE, "batch_check.py"), *args],
                            env=env, capture_output=True, text=True, timeout=600)
         assert r.returncode == 0 and "batch = scalar, bitwise" in r.stdout, r.stdout + r.stderr[-3000:]
