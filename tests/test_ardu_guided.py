@@ -209,6 +209,15 @@ def test_do_reposition_as_arducopter_answers_it():
     assert reposition(c, *_int(li, lo, 493.0, m.MAV_FRAME_GLOBAL_INT), HOME) == m.MAV_RESULT_ACCEPTED
     assert c.guided_target.p_ned_m[2] == pytest.approx(-5.0)                           # AMSL 493 m
     assert reposition(c, *_int(0, 0, 5.0), HOME) == m.MAV_RESULT_DENIED                 # not "sane"
+    target = c.guided_target
+    for alt in (0.0, 0.009, -0.009):                                                   # 0 cm above home
+        assert reposition(c, *_long(lat, lon, alt), HOME) == m.MAV_RESULT_DENIED
+        assert reposition(c, *_int(li, lo, alt, m.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT), HOME) == m.MAV_RESULT_DENIED
+    assert c.guided_target is target                                                   # nothing changed
+    assert reposition(c, *_int(li, lo, 0.0, m.MAV_FRAME_GLOBAL_INT), HOME) == m.MAV_RESULT_ACCEPTED   # AMSL 0 m
+    assert c.guided_target.p_ned_m[2] == pytest.approx(488.0)                          # home at 488 m AMSL
+    assert reposition(c, *_int(li, lo, 0.01), HOME) == m.MAV_RESULT_ACCEPTED           # 1 cm above home
+    assert c.guided_target.p_ned_m[2] == pytest.approx(-0.01, abs=1e-6)
     assert reposition(c, *_int(li, lo, 5.0, m.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT), HOME) == m.MAV_RESULT_FAILED
     assert reposition(c, *_int(li, lo, 5.0, m.MAV_FRAME_LOCAL_NED), HOME) == m.MAV_RESULT_DENIED
     c.change_mode(5)                                                                   # LOITER

@@ -4,7 +4,10 @@ ArduCopter 4.5 has them. Hooked in by the personality (``arducopter``).
 
 - MAV_CMD_DO_REPOSITION (GCS_MAVLINK_Copter::handle_command_int_do_reposition): outside
   GUIDED DENIED unless param2 has MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (then GUIDED is entered
-  and the destination set); a latitude/longitude out of range or both 0 (not "sane") DENIED;
+  and the destination set); a latitude/longitude out of range or both 0, or an altitude of
+  0 cm (int(z·100), location_from_command_t) in a relative or terrain frame, DENIED: they are
+  what Location::sanitize (AP_Common/Location.cpp) replaces by the current point, and the
+  handler refuses a location it had to change;
   COMMAND_INT in its frame (GLOBAL(_INT) AMSL, GLOBAL_RELATIVE_ALT(_INT) above home, a terrain
   frame FAILED: no terrain data here; another frame DENIED); COMMAND_LONG as ArduPilot
   converts it to COMMAND_INT, latitude/longitude in degrees (param 5, 6), altitude above home
@@ -104,6 +107,8 @@ def reposition(commander, msg, p: list, home_deg) -> int:
         return M.MAV_RESULT_DENIED
     if frame not in AMSL_FRAMES + RELATIVE_FRAMES + TERRAIN_FRAMES:
         return M.MAV_RESULT_DENIED
+    if frame not in AMSL_FRAMES and int(p[6] * 100.0) == 0:
+        return M.MAV_RESULT_DENIED          # Location::sanitize takes relative 0 cm as "here": not sane
     try:
         ned = global_position(lat, lon, p[6], frame, home_deg, "DO_REPOSITION")
     except GuidedStop:                       # a terrain altitude: set_destination fails
