@@ -92,6 +92,13 @@ class Client:
         a = await self.until(self.telemetry.subscribe_attitude_euler(), lambda a: a.timestamp_us > 0)
         return a.timestamp_us / 1e6
 
+    async def sim_sleep(self, seconds: float) -> None:
+        """Wait until the SITL's clock has advanced ``seconds`` (not the wall's: a loaded
+        machine runs the SITL slower than real time, and a wall wait would then see less)."""
+        t0 = await self.sim_time()
+        await self.until(self.telemetry.subscribe_attitude_euler(),
+                         lambda a: a.timestamp_us / 1e6 >= t0 + seconds, 10.0 + 3.0 * seconds)
+
 
 def session(sitl, body, timeout: float, expected_warnings=()):
     """Run ``body(client)`` against ``sitl`` in a fresh event loop, MAVSDK behind a Tap (which

@@ -50,20 +50,20 @@ def test_mavsdk_goto_location_ends_within_0_3_m_and_do_orbit_circles_within_10_p
         await wait(c.action.goto_location(lat, lon, alt, 0.0))
         await c.until(t.subscribe_position_velocity_ned(), lambda pv: math.dist(ned(pv), GOTO) < 0.3, 15)
         out["goto_s"] = await c.sim_time() - t0
-        await asyncio.sleep(2.0)
+        await c.sim_sleep(2.0)
         out["goto_after"] = math.dist(ned(await wait(t.position_velocity_ned())), GOTO)
         out["mode"] = await wait(t.flight_mode())
         lat, lon, alt = frames.ned_to_global((*CENTER, GOTO[2]), HOME)
         await wait(c.action.do_orbit(RADIUS_M, SPEED_MPS, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, lat, lon, alt))
         out["status"] = await asyncio.to_thread(wait_msg, c.gcs, "ORBIT_EXECUTION_STATUS", lambda m: True, 5.0)
-        await asyncio.sleep(4.0)            # the approach: 4 m to the circle at ≤ 5 m/s, and settling
+        await c.sim_sleep(4.0)              # the approach: 4 m to the circle at ≤ 5 m/s, and settling
         out["orbit"] = []
         for _ in range(24):                 # 6 s: 2 rad of the circle at 2 m/s on 6 m
             pv = await wait(t.position_velocity_ned())
             n, e, _ = ned(pv)
             v = pv.velocity
             out["orbit"].append((math.hypot(n - CENTER[0], e - CENTER[1]), math.hypot(v.north_m_s, v.east_m_s)))
-            await asyncio.sleep(0.25)
+            await c.sim_sleep(0.25)
         return out
 
     with Sitl(tmp_path, scenario="hover") as sitl:
@@ -107,9 +107,9 @@ def test_mavsdk_geofence_is_enforced_with_gf_actions_default_hold(tmp_path):
         await c.until(t.subscribe_flight_mode(), lambda m: m == FlightMode.OFFBOARD)
         await c.text(BREACH, 15)
         out["mode"] = await c.until(t.subscribe_flight_mode(), lambda m: m != FlightMode.OFFBOARD)
-        await asyncio.sleep(4.0)            # MAVSDK keeps streaming its velocity setpoint
+        await c.sim_sleep(4.0)              # MAVSDK keeps streaming its velocity setpoint
         out["held"] = ned(await wait(t.position_velocity_ned()))
-        await asyncio.sleep(1.0)
+        await c.sim_sleep(1.0)
         out["moved"] = math.dist(ned(await wait(t.position_velocity_ned())), out["held"])
         return out
 
