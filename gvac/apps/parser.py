@@ -5,7 +5,7 @@ import argparse
 
 from gvac.common.config import CONFIG_DIR_ENV
 
-FLY_LOCKSTEP_WAIT_S = 2.0     # gvac fly --lockstep: the SITL's wait for a setpoint before real time
+FLY_LOCKSTEP_WAIT_S = 1.0     # gvac fly --lockstep: the SITL's wait for a setpoint before real time (docs/law.md)
 
 
 def version() -> str:
