@@ -57,7 +57,7 @@ TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 ARM_S = 0.5                        # the controller arms at 0.5 s of sim time (its start sequence)
 STARTUP_TIMEOUT_S = 300.0
 FLYING = re.compile(r"flying the scenario from t=([\d.]+) s")
-LOCKSTEP_WAIT_S = 2.0              # as gvac fly gives its SITL: a descheduled controller is not dropped
+RETRIES = 1                        # a degraded lockstep run is flown once more (both reported)
 ENCODE = ("pack", "_pack")         # and every ``*_encode``
 DECODE = ("parse_buffer", "parse_char", "decode", "__parse_char_legacy", "_MAVLink__parse_char_legacy")
 
@@ -113,7 +113,19 @@ def profile_child(out: str, argv: list[str]) -> None:
 
 
 # --------------------------------------------------------------------------- one fleet
-def start_controllers(tmp: Path, n: int, scen: Path, profile_to: Path | None) -> list:
+def child_env(slow_crc: bool, tmp: Path) -> dict:
+    """The children's environment; ``slow_crc``: ``fastcrc`` hidden (a package of that name that
+    fails to import, first on PYTHONPATH), so that pymavlink falls back to its pure-Python CRC."""
+    env = dict(os.environ)
+    if slow_crc:
+        stub = tmp / "no_fastcrc" / "fastcrc"
+        stub.mkdir(parents=True, exist_ok=True)
+        (stub / "__init__.py").write_text('raise ImportError("fastcrc hidden by bench_fleet.py --crc-ab")\n')
+        env["PYTHONPATH"] = os.pathsep.join([str(stub.parent), env.get("PYTHONPATH", "")])
+    return env
+
+
+def start_controllers(tmp: Path, n: int, scen: Path, profile_to: Path | None, env: dict) -> list:
     ctls = []
     for k in range(n):
         inst = FIRST_INSTANCE + k
@@ -122,7 +134,7 @@ def start_controllers(tmp: Path, n: int, scen: Path, profile_to: Path | None) ->
             "offboard", "--instance", str(inst), "--connect", f"udpout:127.0.0.1:{14580 + inst}",
             "--scenario", str(scen), "--out", str(tmp / f"o{inst}"), "--no-realtime-priority", "--on-stop", "none"]
         with open(log, "w") as f:
-            ctls.append((subprocess.Popen(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT), log))
+            ctls.append((subprocess.Popen(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=env), log))
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     for proc, log in ctls:
         wait_for_text(log, "waiting for an autopilot HEARTBEAT", proc, deadline)
@@ -159,24 +171,25 @@ def all_flying(ctls: list, sitl: subprocess.Popen) -> tuple[int, float]:
     return last
 
 
-def fly_fleet(tmp: Path, n: int, seconds: float, mode: str, profile: bool = False) -> dict:
+def fly_fleet(tmp: Path, n: int, seconds: float, mode: str, profile: bool = False, slow_crc: bool = False) -> dict:
     """N vehicles flown ``seconds`` after arming in ``mode`` ("lockstep" or "realtime"): the
     window's CPU, wall and simulated seconds, and each vehicle's SITL stats."""
     tmp.mkdir(parents=True, exist_ok=True)
     scen = tmp / "scenario.yaml"
     scen.write_text(f"duration_s: {seconds + 60.0}\nsettle_after_s: 1.0\n")   # nobody lands first
     stats_path, sitl_log = tmp / "sitl_stats.json", tmp / "sitl.log"
-    ctls = start_controllers(tmp, n, scen, tmp / "controller.prof" if profile else None)
+    env = child_env(slow_crc, tmp)
+    ctls = start_controllers(tmp, n, scen, tmp / "controller.prof" if profile else None, env)
     sitl = None
     try:
         cmd = python_cmd(tmp / "sitl.prof" if profile else None) + [
             "sitl", "--vehicles", str(n), "--instance", str(FIRST_INSTANCE), f"--{mode}", "--gcs", "off",
-            "--no-realtime-priority", "--lockstep-wait", str(LOCKSTEP_WAIT_S), "--scenario", str(scen),
+            "--no-realtime-priority", "--scenario", str(scen),
             "--stats-out", str(stats_path)]
         if mode == "lockstep":
             cmd += ["--max-time", str(ARM_S + seconds)]
         with open(sitl_log, "w") as f:
-            sitl = subprocess.Popen(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT)
+            sitl = subprocess.Popen(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=env)
         wait_for_text(sitl_log, "[fleet] ", sitl, time.monotonic() + STARTUP_TIMEOUT_S)
         t_last = all_flying(ctls, sitl)
         wall0, sitl0 = time.monotonic(), proc_cpu_s(sitl.pid)
@@ -185,7 +198,8 @@ def fly_fleet(tmp: Path, n: int, seconds: float, mode: str, profile: bool = Fals
             time.sleep(max(0.0, wall0 + seconds - time.monotonic()))
             sitl.send_signal(signal.SIGTERM)
         sitl_total, wall1 = wait4(sitl, wall0 + 3600.0)
-        ctl1 = [proc_cpu_s(p.pid) for p, _ in ctls]
+        ctl1 = [proc_cpu_s(p.pid) for p, _ in ctls]     # one that exited: a zombie, its figures kept
+        exited = [FIRST_INSTANCE + k for k, (p, _) in enumerate(ctls) if p.poll() is not None]
     finally:
         if sitl is not None and sitl.returncode is None and sitl.poll() is None:
             sitl.kill()
@@ -197,7 +211,18 @@ def fly_fleet(tmp: Path, n: int, seconds: float, mode: str, profile: bool = Fals
     sim_end = [v["sim_time_s"] for v in vehicles.values()]
     return {"n": n, "mode": mode, "wall_s": wall1 - wall0, "sitl_cpu_s": sitl_total - sitl0,
             "controller_cpu_s": [b - a for a, b in zip(ctl0, ctl1)],
-            "window_sim_s": vehicles[str(FIRST_INSTANCE + t_last[0] + 1)]["sim_time_s"] - t_last[1], "sim_s": sim_end, "vehicles": vehicles}
+            "controllers_exited": exited, "sim_s": sim_end, "vehicles": vehicles,
+            "window_sim_s": vehicles[str(FIRST_INSTANCE + t_last[0] + 1)]["sim_time_s"] - t_last[1]}
+
+
+def missed(run: dict) -> int:
+    """Lockstep samples a vehicle's controller did not answer in time (its fall-backs to real time)."""
+    return sum(v["counters"]["lockstep_missed"] for v in run["vehicles"].values())
+
+
+def degraded(run: dict) -> bool:
+    """A lockstep run in which a vehicle fell back to real time or a controller gave up."""
+    return missed(run) > 0 or bool(run["controllers_exited"])
 
 
 def cost_row(lock: dict, rt: dict | None) -> dict:
@@ -208,13 +233,15 @@ def cost_row(lock: dict, rt: dict | None) -> dict:
            "lockstep_rtf": lock["window_sim_s"] / lock["wall_s"],
            "realtime_late_fraction_max": None,
            "lockstep_wall_s": lock["wall_s"], "window_sim_s": lock["window_sim_s"],
-           "lockstep_missed": sum(v["counters"]["lockstep_missed"] for v in lock["vehicles"].values())}
+           "lockstep_missed": missed(lock),
+           "controllers_exited": lock["controllers_exited"]}
     if rt is not None:
         late = [v["late_or_missing_setpoints"] / v["cycles"] if v["cycles"] else 1.0 for v in rt["vehicles"].values()]
         rsim = rt["n"] * rt["window_sim_s"]
         row.update(realtime_late_fraction_max=max(late), realtime_late_fraction_min=min(late),
                    realtime_sitl_cpu_s_per_vehicle_s=rt["sitl_cpu_s"] / rsim,
                    realtime_controller_cpu_s_per_vehicle_s=sum(rt["controller_cpu_s"]) / rsim,
+                   realtime_controllers_exited=rt["controllers_exited"],
                    realtime_overruns=sum(v["counters"]["realtime_overruns"] for v in rt["vehicles"].values()))
     return row
 
@@ -263,12 +290,25 @@ def profile_fleet(tmp: Path, n: int, seconds: float) -> dict:
             "profiled_lockstep_rtf": run["window_sim_s"] / run["wall_s"]}
 
 
+def crc_ab(tmp: Path, n: int, seconds: float, pairs: int) -> dict:
+    """N vehicles in lockstep, ``pairs`` times each way, alternated: pymavlink with ``fastcrc``
+    (as installed here) and with its pure-Python CRC; the CPU figures of each run."""
+    runs = {"fastcrc": [], "pymavlink_python_crc": []}
+    for i in range(pairs):
+        for name, slow in (("fastcrc", False), ("pymavlink_python_crc", True)):
+            run = fly_fleet(tmp / f"crc-{name}-{i}", n, seconds, "lockstep", slow_crc=slow)
+            r = cost_row(run, None)
+            runs[name].append({k: r[k] for k in ("sitl_cpu_s_per_vehicle_s", "controller_cpu_s_per_vehicle_s",
+                                                 "lockstep_rtf", "lockstep_missed", "controllers_exited")})
+    return {"n": n, "seconds": seconds, **runs}
+
+
 # --------------------------------------------------------------------------- the report
 def _f(x, fmt: str) -> str:
     return "null" if x is None else format(x, fmt)
 
 
-def report_md(rows: dict, share: dict | None, meta: dict) -> str:
+def report_md(rows: dict, share: dict | None, crc: dict | None, meta: dict) -> str:
     """The table (and the encode/decode share) as docs/fleet.md quotes it."""
     lines = [f"`{meta['command']}`, {meta['date']}; {meta['machine']}; load average "
              f"{meta['load_before'][0]:.1f} before, {meta['load_after'][0]:.1f} after (1 min).", "",
@@ -282,18 +322,28 @@ def report_md(rows: dict, share: dict | None, meta: dict) -> str:
         lines += ["", f"MAVLink at N = {share['n']} (cProfile, CPU-timed, share of the flight loop): SITL encode "
                   f"{s['encode_share']:.1%}, decode {s['decode_share']:.1%}; controller encode "
                   f"{c['encode_share']:.1%}, decode {c['decode_share']:.1%}."]
+    if crc is not None:
+        for name in ("fastcrc", "pymavlink_python_crc"):
+            runs = crc[name]
+            lines.append(f"N = {crc['n']}, {name}: SITL " + ", ".join(f"{r['sitl_cpu_s_per_vehicle_s']:.3f}" for r in runs)
+                         + "; controllers " + ", ".join(f"{r['controller_cpu_s_per_vehicle_s']:.3f}" for r in runs)
+                         + " CPU s / vehicle·s")
     return "\n".join(lines)
 
 
 def run_sizes(tmp: Path, sizes: list[int], seconds: float, rule: float, lockstep_only: bool) -> dict:
     rows = {}
     for n in sizes:
-        lock = fly_fleet(tmp / f"n{n}-lockstep", n, seconds, "lockstep")
+        lock, spoilt = fly_fleet(tmp / f"n{n}-lockstep", n, seconds, "lockstep"), []
+        while degraded(lock) and len(spoilt) < RETRIES:
+            spoilt.append({"lockstep_missed": missed(lock), "controllers_exited": lock["controllers_exited"]})
+            print(f"N={n:3d}: lockstep run degraded ({spoilt[-1]}): flown again", flush=True)
+            lock = fly_fleet(tmp / f"n{n}-lockstep-{len(spoilt)}", n, seconds, "lockstep")
         rtf = lock["window_sim_s"] / lock["wall_s"]
         rt = None
         if not lockstep_only and rtf >= rule:
             rt = fly_fleet(tmp / f"n{n}-realtime", n, seconds, "realtime")
-        rows[str(n)] = cost_row(lock, rt)
+        rows[str(n)] = {**cost_row(lock, rt), "lockstep_runs_degraded": spoilt}
         r = rows[str(n)]
         print(f"N={n:3d}: SITL {r['sitl_cpu_s_per_vehicle_s']:.3f} CPU s/vehicle·s, controllers "
               f"{r['controller_cpu_s_per_vehicle_s']:.3f}, lockstep RTF {r['lockstep_rtf']:.3f} "
@@ -312,6 +362,8 @@ def main() -> None:
     ap.add_argument("--realtime-rule", type=float, default=1.2, metavar="RTF",
                     help="fly N in real time only when its lockstep RTF is at least this (default 1.2)")
     ap.add_argument("--profile-n", type=int, default=10, help="N of the encode/decode profile (0: none)")
+    ap.add_argument("--crc-ab", type=int, default=2, metavar="PAIRS",
+                    help="at N = --profile-n: PAIRS lockstep runs with fastcrc and without, alternated (0: none)")
     ap.add_argument("--lockstep-only", action="store_true", help="no real-time flights")
     a = ap.parse_args()
     sizes = [int(s) for s in a.sizes.split(",") if s.strip()]
@@ -323,10 +375,11 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="gvac_bench_fleet_"))
     rows = run_sizes(tmp, sizes, a.seconds, a.realtime_rule, a.lockstep_only)
     share = profile_fleet(tmp / "profile", a.profile_n, a.seconds) if a.profile_n > 0 else None
+    crc = crc_ab(tmp / "crc", a.profile_n, a.seconds, a.crc_ab) if a.profile_n > 0 and a.crc_ab > 0 else None
     meta["load_after"] = os.getloadavg()
-    print(report_md(rows, share, meta))
+    print(report_md(rows, share, crc, meta))
     if a.json:
-        Path(a.json).write_text(json.dumps({**rows, "mavlink_share": share, "meta": meta}, indent=2) + "\n")
+        Path(a.json).write_text(json.dumps({**rows, "mavlink_share": share, "crc_ab": crc, "meta": meta}, indent=2) + "\n")
         print(f"wrote {a.json}")
 
 

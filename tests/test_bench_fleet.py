@@ -87,3 +87,43 @@ def test_a_process_cpu_from_proc_matches_the_kernels_rusage():
     child.returncode = 0
     total = ru.ru_utime + ru.ru_stime
     assert seen >= 0.3 - 0.02 and abs(total - seen) <= 0.05, (seen, total)
+
+
+def _frames(mav) -> list[bytes]:
+    """One frame of each message the SITL streams and the controller sends in flight."""
+    m = mav
+    return [m.heartbeat_encode(2, 12, 157, 393216, 4, 3).pack(m),
+            m.local_position_ned_encode(1234, 0.1, -2.5, -3.25, 0.01, 0.02, -0.5).pack(m),
+            m.attitude_quaternion_encode(1234, 0.99, 0.01, -0.02, 0.1, 0.3, -0.2, 0.05, [0.0] * 4).pack(m),
+            m.attitude_encode(1234, 0.01, -0.02, 0.1, 0.3, -0.2, 0.05).pack(m),
+            m.actuator_output_status_encode(1234, 4, [0.5, 0.6, 0.7, 0.8] + [0.0] * 28).pack(m),
+            m.highres_imu_encode(1234567, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4, 1013.0, 0, 0, 21.0, 7167).pack(m),
+            m.global_position_int_encode(1234, 473977420, 85455940, 488000, 3000, 10, -20, 5, 9000).pack(m),
+            m.set_actuator_control_target_encode(1234000, 0, 21, 1, [0.1, -0.2, 0.3, 0.72, 0, 0, 0, 0]).pack(m),
+            m.timesync_encode(0, 1234567890123).pack(m)]
+
+
+def test_fastcrc_and_pymavlinks_python_crc_put_the_same_bytes_on_the_wire(monkeypatch):
+    """The benchmark's CRC A/B (``--crc-ab``) compares two implementations of one checksum:
+    pymavlink with ``fastcrc`` (installed here) and its pure-Python fallback give the same CRC on
+    every length 0–300 and the same frames byte for byte, which pymavlink's decoder with the
+    fallback CRC reads back to the same fields."""
+    pytest.importorskip("fastcrc")
+    fast, slow = mavlink2._x25crc_fast, mavlink2._x25crc_slow
+    for n in range(301):
+        buf = bytes((37 * i + n) & 0xFF for i in range(n))
+        assert fast(buf).crc == slow(buf).crc, n
+    frames = {}
+    for name, impl in (("fast", fast), ("slow", slow)):
+        monkeypatch.setattr(mavlink2, "x25crc", impl)
+        frames[name] = _frames(mavlink2.MAVLink(None, srcSystem=21, srcComponent=1))
+    assert frames["fast"] == frames["slow"]
+    rx = mavlink2.MAVLink(None)          # the fallback CRC still installed: it checks every frame
+    tx = mavlink2.MAVLink(None, srcSystem=21, srcComponent=1)
+    got = []
+    for frame, sent in zip(frames["fast"], _frames(tx)):
+        (msg,) = rx.parse_buffer(frame)
+        assert msg.get_type() != "BAD_DATA" and msg.get_msgbuf() == frame == sent
+        got.append(msg)
+    assert (got[1].x, got[1].y, got[1].z, got[1].vz) == (pytest.approx(0.1, abs=1e-7), -2.5, -3.25, -0.5)
+    assert got[6].lat == 473977420 and got[7].controls[3] == pytest.approx(0.72, abs=1e-7) and got[8].ts1 == 1234567890123
