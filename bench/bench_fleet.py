@@ -2,13 +2,13 @@
 flown by its own ``gvac offboard`` process over real UDP; prints measured figures, asserts nothing.
 
     python bench/bench_fleet.py [--json FILE] [--sizes 1,5,10,25,50] [--seconds S]
-                                [--realtime-rule RTF] [--profile-n N] [--lockstep-only]
+                                [--realtime-rule RTF] [--profile-n N] [--crc-ab PAIRS] [--lockstep-only]
 
 For each N, on instances 20 … 20+N−1 (other sessions' fleet tests use 0–11), each controller
 ``--connect udpout:127.0.0.1:14580+I`` (the vehicle's own bound port: nobody binds the shared
 14549), ``--no-realtime-priority``, ``--spin-ms 0`` (the default: no busy wait):
 1. The N controllers start first and wait for their autopilot's HEARTBEAT (their imports done);
-   then the SITL starts (``--lockstep-wait 2``, as ``gvac fly`` gives it) with ``--max-time``
+   then the SITL starts (its default ``--lockstep-wait`` 0.5 s) with ``--max-time``
    0.5 + S (the arming at 0.5 s, then S s of the article's scenario, whose duration is set longer
    so that no controller lands first). The window measured runs from the moment the last
    controller prints "flying the scenario from t=X s" (its start sequence and every other's
@@ -21,6 +21,9 @@ For each N, on instances 20 … 20+N−1 (other sessions' fleet tests use 0–11
    - ``controller_cpu_s_per_vehicle_s``: the N controllers' CPU in the window (/proc/PID/stat
      at its start and at the SITL's exit), summed, / the same;
    - ``lockstep_rtf``: the window's simulated seconds / its wall seconds.
+   A lockstep run in which a vehicle fell back to real time (its controller did not answer a
+   sample within the wait: ``lockstep_missed``) or a controller gave up (telemetry stale) is
+   degraded: it is flown once more, and both are reported (``lockstep_runs_degraded``).
 2. Real time, where it fits: the same flight with ``--realtime`` when the lockstep run gave
    ``lockstep_rtf`` ≥ ``--realtime-rule`` (1.2 by default: 20 % margin); else null. Its window
    starts as in lockstep and the SITL is stopped (SIGTERM) S s of wall time later (the start
@@ -33,6 +36,10 @@ For each N, on instances 20 … 20+N−1 (other sessions' fleet tests use 0–11
    ``OffboardNode.run``) spent inside pymavlink's encoder (``pack``, ``*_encode``) and decoder
    (``parse_buffer``, ``parse_char``, ``decode``). cProfile's own cost per call inflates every
    function; the shares are of the profiled run.
+4. The CRC A/B at the same N (``--crc-ab PAIRS``, 2): lockstep runs alternated, pymavlink with
+   the ``fastcrc`` package (which pymavlink 2.4.x uses when it imports) and with its pure-Python
+   fallback (``fastcrc`` hidden from the children by a package of that name that fails to
+   import, first on their PYTHONPATH). tests/test_bench_fleet.py: the same bytes on the wire.
 """
 from __future__ import annotations
 
