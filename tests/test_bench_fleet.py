@@ -3,6 +3,7 @@ lockstep writes every figure, and the profile's accounting counts each entry int
 import cProfile
 import json
 import math
+import os
 import pstats
 import subprocess
 import sys
@@ -82,7 +83,6 @@ def test_a_process_cpu_from_proc_matches_the_kernels_rusage():
     assert child.stdout.readline().strip() == "1"
     seen = proc_cpu_s(child.pid)
     child.stdin.close()
-    import os
     _, _, ru = os.wait4(child.pid, 0)
     child.returncode = 0
     total = ru.ru_utime + ru.ru_stime
