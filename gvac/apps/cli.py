@@ -148,6 +148,8 @@ def cmd_sitl(args) -> int:
                        lockstep_spin_s=without_spin(args.spin_ms, grant, "sitl"), autopilot=args.autopilot,
                        serial0_port=args.serial0_port, serial1_port=args.serial1_port,
                        refuse_message_interval=args.refuse_message_interval, px4_version=px4_version)
+    if args.offboard_ports is not None and args.vehicles is None:
+        raise ConfigError("command line: --offboard-ports: only with --vehicles N")
     if args.vehicles is not None:                 # N vehicles in this process (docs/fleet.md)
         return run_fleet(args, opts, new_plant)
     opts = sitl_with_instance(args, opts)

@@ -127,12 +127,37 @@ def fleet_options(args, options) -> list:
     first, n = args.instance or 0, args.vehicles
     if not isinstance(n, int) or not 1 <= n <= MAX_INSTANCE + 1 - first:
         raise ConfigError(f"command line: --vehicles {n}: 1 to {MAX_INSTANCE + 1 - first} from instance {first}")
+    if getattr(args, "offboard_ports", None) is not None:
+        return own_ports_options(args, options, first, n)
     for dest in SITL_PORT_FLAGS:
         value = getattr(args, dest)
         if given(value) and value != "off":
             raise ConfigError(f"command line: {_flag(dest)} {value}: with --vehicles each vehicle is on its "
                               "instance's ports; give --instance for the first")
     return [replace(with_instance(options, first + k), stats_out=None) for k in range(n)]
+
+
+def own_ports_options(args, options, first: int, n: int) -> list:
+    """``--vehicles N --offboard-ports P0,…``: vehicle k on instance first + k's system id and
+    spawn point, its offboard link sending to (the --offboard host, P_k), its own offboard and
+    ground ports free ones (bound 0), its ground link to ``--gcs`` (or off); no instance port
+    is used (``gvac fly --formation``: links nobody else holds)."""
+    text = args.offboard_ports
+    try:
+        ports = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"command line: --offboard-ports {text}: expected N ports, comma-separated") from None
+    if len(ports) != n or not all(0 < p < 65536 for p in ports):
+        raise ConfigError(f"command line: --offboard-ports {text}: expected {n} ports (one per vehicle), 1 to 65535")
+    for dest in ("offboard_local_port", "gcs_local_port", "serial0_port", "serial1_port"):
+        if given(getattr(args, dest)):
+            raise ConfigError(f"command line: {_flag(dest)}: with --offboard-ports every vehicle's own ports are free ones")
+    if options.autopilot != "px4":
+        raise ConfigError("command line: --offboard-ports: the px4 personality only (UDP offboard links)")
+    host = options.offboard_remote[0]
+    return [replace(with_instance(options, first + k), stats_out=None, offboard_remote=(host, ports[k]),
+                    offboard_local_port=0, gcs_local_port=0, gcs_remote=options.gcs_remote)
+            for k in range(n)]
 
 
 def _said_by(system_id: int):

@@ -179,6 +179,11 @@ def _add_fly_parser(sub) -> argparse.ArgumentParser:
                    help='real time only: an impaired link between the two processes, e.g. '
                         '"loss=0.1,jitter=10ms" or "up:loss=0.2,down:delay=5ms" (keys: README)')
     p.add_argument("--seed", type=int, default=None, help="seed of the impairment (overrides seed= in SPEC)")
+    p.add_argument("--vehicles", type=int, default=None, metavar="N",
+                   help="with --formation: N vehicles (1 + its followers; a contradiction is refused)")
+    p.add_argument("--formation", default=None, metavar="FILE",
+                   help="fly a formation (preset name or YAML: a leader's scenario, followers' offsets): one "
+                        "gvac sitl --vehicles N, one gvac offboard per vehicle, the relay (docs/fleet.md)")
     p.add_argument("--out", default="out/fly")
     return p
 
@@ -201,6 +206,9 @@ def _add_sitl_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--vehicles", type=int, default=None, metavar="N",
                    help="N vehicles in this process, on instances I..I+N-1 (--instance I, default 0), one clock "
                         "(real time or --lockstep), one world: collisions and the minimum separation (docs/fleet.md)")
+    p.add_argument("--offboard-ports", default=None, metavar="P,P,...",
+                   help="with --vehicles: vehicle k's offboard link sends to the k-th port (the --offboard host), "
+                        "and every vehicle's own ports are free ones (gvac fly --formation: links of its own)")
     p.add_argument("--scenario", default="paper", help="disturbances, noise, mismatch and seed of this scenario")
     p.add_argument("--vehicle", default="default")
     p.add_argument("--physics-rate", type=float, default=None, metavar="HZ")

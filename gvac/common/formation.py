@@ -108,7 +108,8 @@ def parse(data: dict, source: str) -> Formation:
     if not isinstance(leader, dict) or set(leader) != {"scenario"} or not isinstance(leader["scenario"], str):
         raise ConfigError(f"{source}: leader: expected {{scenario: NAME_OR_PATH}}, got {leader!r}")
     scenario = leader["scenario"]
-    if "/" in scenario and not Path(scenario).is_absolute():          # a path: relative to the file
+    is_path = "/" in scenario or scenario.endswith((".yaml", ".yml"))
+    if is_path and not Path(scenario).is_absolute():          # a path: relative to the file
         scenario = str(Path(source).parent / scenario)
     min_sep = _number(source, "min_separation_m", data.get("min_separation_m", 1.0))
     timeout = _number(source, "leader_timeout_s", data.get("leader_timeout_s", 0.5))

@@ -26,6 +26,16 @@ differ from the reference by little, and the reference is its path within the jo
 setpoint whose target is the one being flown (the same setpoint again, or a stream's next
 point on the same extrapolation, to ``SAME``) changes nothing: the join under way goes on.
 
+A stream (``streamed``): a fully set setpoint (position, velocity, acceleration, yaw) whose
+target is within ``STREAM_TOL`` of the target being flown (5 cm, 0.25 m/s, 1.5 m/s², 0.05 rad,
+0.25 rad/s) replaces the target without a new join: the join under way goes on under it (the
+reference steps by that difference). Why: a join restarted at every point of a streamed
+curved path re-picks its duration from the limits each time, and the restarts grow without
+bound (measured in process, the reference's largest distance from the path over 10 s of the
+figure eight of 2 m/s streamed at 50 Hz as p, v, a: each point a new join, 0.30 m exact and
+4.7 m with the points quantized as GLOBAL_POSITION_INT's 1e-7° and 1 cm/s; taken as a
+stream, 2.7e-6 m and 8.0 mm; the formation relay, gvac.offboard.formation_relay). A point beyond the tolerance is joined as before.
+
 A setpoint that sets no position (a velocity or an acceleration; a yaw rate without a yaw) is
 met from where the reference is: its position difference is −D₁·T/2 (``_free_start``), the
 distance a smooth velocity change leaves behind, so the speed rises to the setpoint's and not
@@ -128,13 +138,26 @@ def join_duration(D: np.ndarray, lim: JoinLimits, free=None) -> tuple[float, np.
     return float(T[c]), Dc[c]
 
 
+# a stream: a fully set setpoint whose target differs from the one being flown by at most this
+# (position [m], velocity [m/s], acceleration [m/s²], yaw [rad], yaw rate [rad/s])
+STREAM_TOL = np.array([0.05, 0.25, 1.5, 0.05, 0.25])
+
+
+def streamed(diff: np.ndarray) -> bool:
+    """Whether a target difference [k, d] (``take``) is a stream's next point: within STREAM_TOL."""
+    lin = [np.linalg.norm(diff[k, :3]) for k in range(3)]
+    return bool(np.all(np.array([*lin, abs(diff[0, 3]), abs(diff[1, 3])]) <= STREAM_TOL))
+
+
 class SetpointPath:
     """``base`` until the first setpoint; then each setpoint's target, joined (module docstring)."""
 
     def __init__(self, base, limits: JoinLimits = JoinLimits()):
         self.base, self.limits = base, limits
         self.duration_s = base.duration_s
-        self.t0 = 0.0
+        self.t0 = 0.0                              # the join's start
+        self.t_target = 0.0                        # the target's stamp (its extrapolation's τ = 0)
+        self.swaps = 0                             # streamed targets taken under a join (``take``)
         self.target: np.ndarray | None = None     # [k, d] at t0, extrapolated
         self.D: np.ndarray | None = None           # the join's start difference [k, d]
         self.T = 0.0
@@ -143,7 +166,7 @@ class SetpointPath:
     def _target_at(self, t: float) -> np.ndarray:
         if self.target is None:
             return _stack(self.base.at(t))
-        tau, x = max(t - self.t0, 0.0), self.target
+        tau, x = max(t - self.t_target, 0.0), self.target
         out = np.zeros((ORDERS, 4))
         out[0] = x[0] + x[1] * tau + 0.5 * x[2] * tau * tau
         out[1] = x[1] + x[2] * tau
@@ -181,6 +204,10 @@ class SetpointPath:
             set_[0, free] = False                  # (a position nobody set is where the join put it)
             if np.allclose(x[set_], flown[set_], rtol=0.0, atol=SAME):
                 return
+            if not free.any() and streamed(x - flown):
+                self.target, self.t_target = x, t_s        # a stream's next point: the join goes on under it
+                self.swaps += 1
+                return
         self._join(t_s, now, x, free)
 
     def hold(self, t_s: float) -> None:
@@ -194,7 +221,7 @@ class SetpointPath:
         self._join(t_s, now, x, np.ones(4, dtype=bool))
 
     def _join(self, t_s: float, now: np.ndarray, x: np.ndarray, free=None) -> None:
-        self.t0 = t_s
+        self.t0 = self.t_target = t_s
         self.T, self.D = join_duration(now - x, self.limits, free)
         self.target = now - self.D                 # x, but a free position where the join ends it
         self.scale = self.T ** (POWERS[:ORDERS, None] - POWERS[None, :ORDERS])     # T^(k−n) [k, n]

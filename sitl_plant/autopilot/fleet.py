@@ -183,8 +183,11 @@ class Fleet:
 
     def stats(self) -> dict:
         mode = "lockstep" if any(s.opt.lockstep for s in self.servers) else "realtime"
+        world_t = max(s.t for s in self.servers)
+        # each vehicle's clock behind the world's (lockstep: it booted later; constant once booted)
+        behind = {str(s.opt.system_id): world_t - s.t for s in self.servers}
         return {"mode": mode, "vehicles": {str(s.opt.system_id): s.stats() for s in self.servers},
-                "world": self.world.stats()}
+                "world": {**self.world.stats(), "t_s": world_t, "clock_behind_s": behind}}
 
     def close(self) -> None:
         if self.stats_out is not None:
