@@ -15,7 +15,12 @@ What it reads, on the vehicles' ground-station links (one socket hears every sys
   custom_mode main mode 6) and ``AIRBORNE_M`` above its home (relative_alt). Decision: a
   leader on the ground, landing, or in a failsafe after its controller died is no path to
   follow; then nothing is sent, the followers' setpoints go stale after ``leader_timeout_s``
-  and each holds where it is and says so (gvac.offboard.setpoints);
+  and each holds where it is and says so (gvac.offboard.setpoints). Forwarding starts once
+  the leader climbs or descends at most ``START_VZ_MPS`` (0.5 m/s): the follower's first
+  setpoint is joined from its hover within PX4's 1 m/s vertical limit (the leader's take-off
+  climb at 1.5 m/s, joined as a first setpoint, was joined over the ladder's longest 27 s and
+  its velocity difference carried the follower's reference 15 m down, measured in process);
+  after it, the stream is taken point by point (setpoints_path.streamed);
 - each follower's HOME_POSITION (its local frame's origin: this SITL's EKF origin is its home,
   as a PX4 instance's GPS_GLOBAL_ORIGIN; 0.5 Hz on the ground link): nothing is sent to a
   follower before its home is known.
@@ -45,6 +50,7 @@ from mavlink_bridge.link import mavlink2 as mavlink
 LEADER_HZ = 50.0
 AIRBORNE_M = 0.5
 ACCEL_WINDOW_S = 0.2
+START_VZ_MPS = 0.5
 PX4_MAIN_OFFBOARD = 6
 RELAY_SYSID, RELAY_COMPID = 250, mavlink.MAV_COMP_ID_MISSIONPLANNER
 HDG_UNKNOWN = 65535
@@ -173,8 +179,10 @@ class Relay:
         return []
 
     def flying(self, msg) -> bool:
-        """The leader is a path to follow: armed, in OFFBOARD, above AIRBORNE_M (module docstring)."""
-        return self.armed_offboard and msg.relative_alt >= AIRBORNE_M * 1000.0
+        """The leader is a path to follow: armed, in OFFBOARD, above AIRBORNE_M; to start, its
+        climb or descent below START_VZ_MPS too (module docstring)."""
+        up = self.armed_offboard and msg.relative_alt >= AIRBORNE_M * 1000.0
+        return up and (self.forwarding or abs(msg.vz) <= START_VZ_MPS * 100.0)
 
     def _forward(self, msg) -> list[Setpoint]:
         flying = self.flying(msg)
