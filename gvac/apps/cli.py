@@ -288,6 +288,11 @@ def cmd_campaign(args) -> int:
 
 
 def cmd_fly(args) -> int:
+    if args.formation is not None:              # N vehicles: docs/fleet.md, "Formations"
+        from gvac.apps.formation_fly import fly_formation
+        return fly_formation(args)
+    if args.vehicles is not None:
+        raise ConfigError("command line: --vehicles: gvac fly flies several vehicles only with --formation FILE")
     from gvac.apps.fly import fly
     return fly(args)
 

@@ -232,11 +232,6 @@ def mark_interrupted(out: Path, signum: int, rc: int) -> int:
 
 
 def fly(args) -> int:
-    if getattr(args, "formation", None) is not None:
-        from gvac.apps.formation_fly import fly_formation
-        return fly_formation(args)
-    if getattr(args, "vehicles", None) is not None:
-        raise ConfigError("command line: --vehicles: gvac fly flies several vehicles only with --formation FILE")
     _, _, scen = load_setup(args)          # fail early, before any process
     impairment = impairment_of(args)
     ap = getattr(args, "autopilot", "px4") == "ardupilot"

@@ -28,7 +28,6 @@ import sys
 import threading
 from pathlib import Path
 
-import yaml
 from impair import ImpairmentProxy
 
 from gvac.common import config
@@ -50,8 +49,8 @@ def follower_scenario(out: Path, leader, offset_z: float, k: int) -> Path:
     (less the offset's down), as long as the leader's flight plus FOLLOWER_EXTRA_S."""
     alt = max(0.3, start_altitude_m(leader) - offset_z)
     path = out / f"vehicle-{k}" / "follower.yaml"
-    path.write_text(yaml.safe_dump({"extends": "hover", "duration_s": leader.duration_s + FOLLOWER_EXTRA_S,
-                                    "settle_after_s": leader.settle_after_s, "reference": {"altitude_m": alt}}))
+    path.write_text(f"extends: hover\nduration_s: {leader.duration_s + FOLLOWER_EXTRA_S!r}\n"
+                    f"settle_after_s: {leader.settle_after_s!r}\nreference: {{altitude_m: {alt!r}}}\n")
     return path
 
 

@@ -79,12 +79,14 @@ def report(form, leader_scen, out: Path, rcs: list, sitl_rc, relay, proxies) -> 
 
 def print_lines(m: dict) -> None:
     lead = m["leader"]
-    if lead:
-        e = lead["position_error_after_settling"]
+    e = lead["position_error_after_settling"] if lead else {"rmse_m": None}
+    if e["rmse_m"] is not None:
         print(f"leader: position error after settling RMSE {e['rmse_m']:.4f} m, max {e['max_m']:.4f} m")
+    else:
+        print("leader: no figures after settling (its log ends before)")
     for sid, f in m["followers"].items():
         if f.get("rmse_m") is None:
-            print(f"follower {sid}: no figures (no log)")
+            print(f"follower {sid}: no figures (no log, or none within the leader's settled flight)")
             continue
         print(f"follower {sid} ({f['frame']} offset {f['offset_m']}): |p − (leader + offset)| RMSE {f['rmse_m']:.4f} m, "
               f"max {f['max_m']:.4f} m over {f['samples']} samples; held {f['holds']} time(s)")
