@@ -92,7 +92,7 @@ def commands(args, form, leader, out: Path, links: Links) -> tuple[list, list]:
         scen = form.leader_scenario if k == 0 else str(follower_scenario(out, leader, form.followers[k - 1].offset_m[2], k))
         cmd = [sys.executable, "-m", "gvac", "offboard", "--scenario", scen, *common, "--controller", str(args.controller),
                "--output", args.output, "--connect", f"udpin:127.0.0.1:{links.offboard[k]}", "--sysid", str(k + 1),
-               "--out", str(out / f"vehicle-{k}"), "--no-realtime-priority"]
+               "--out", str(out / f"vehicle-{k}")]
         if k:
             cmd += ["--setpoints", f"udpin:127.0.0.1:{links.setpoints[k]}",
                     "--setpoints-timeout", str(form.leader_timeout_s)]
