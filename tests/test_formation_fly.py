@@ -104,4 +104,6 @@ def test_a_leader_killed_mid_flight_leaves_the_followers_holding_in_the_air(tmp_
         # held at rest where the reference stopped: a vehicle falling would drop 0.1 m in
         # sqrt(2·0.1/g) = 0.14 s; over 2 s and more it stays within 0.1 m of where it held
         assert z.max() - z.min() < 0.1 and z.max() < -1.0, (z.min(), z.max())
+        print(f"vehicle {k}: held from t={t_hold:.2f} s, {len(after) / 250:.1f} s in the air, down within "
+              f"[{z.min():.4f}, {z.max():.4f}] m")
     print(out[-1500:])
