@@ -77,11 +77,11 @@ def test_a_leader_killed_mid_flight_leaves_the_followers_holding_in_the_air(tmp_
     proc = _fly(tmp_path, "--lockstep")
     lines = []
     try:
-        for line in proc.stdout:                      # until the relay forwards, then 3 s (wall) more
+        for line in proc.stdout:                      # until the relay forwards, then 1 s (wall) more
             lines.append(line)
             if "flying: forwarded" in line:
                 break
-        time.sleep(3.0)
+        time.sleep(1.0)
         pid = _pid_of(str(tmp_path / "out" / "vehicle-0"))
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
@@ -98,12 +98,14 @@ def test_a_leader_killed_mid_flight_leaves_the_followers_holding_in_the_air(tmp_
         t_hold = float(text.split("holding the position")[0].rsplit("at t=", 1)[1].split(" s")[0])
         log = np.loadtxt(tmp_path / "out" / f"vehicle-{k}" / "log.csv", delimiter=",", skiprows=1)
         start = float(text.split("flying the scenario from t=")[1].split(" s")[0])
-        after = log[log[:, 0] + start > t_hold + 0.5]
-        assert len(after) > 250 * 2.0, len(after)      # at least 2 s held, in the air
-        z = after[:, COL["down_m"]]
-        # held at rest where the reference stopped: a vehicle falling would drop 0.1 m in
-        # sqrt(2·0.1/g) = 0.14 s; over 2 s and more it stays within 0.1 m of where it held
-        assert z.max() - z.min() < 0.1 and z.max() < -1.0, (z.min(), z.max())
-        print(f"vehicle {k}: held from t={t_hold:.2f} s, {len(after) / 250:.1f} s in the air, down within "
-              f"[{z.min():.4f}, {z.max():.4f}] m")
+        t = log[:, 0] + start
+        z_hold = np.interp(t_hold, t, log[:, COL["down_m"]])
+        after, rest = log[t > t_hold], log[t > t_hold + 5.0]
+        assert len(rest) > 250 * 1.0, (len(rest), t_hold, t[-1])     # at least 1 s at rest after the braking, in the air
+        # never below where it held by 0.1 m (a fall drops 0.1 m in sqrt(2·0.1/g) = 0.14 s); the
+        # braking (from the leader's 2 m/s at PX4's 3 m/s² and 4 m/s³: within 5 s) done, at rest
+        z, zr = after[:, COL["down_m"]], rest[:, COL["down_m"]]
+        assert z.max() < z_hold + 0.1 and zr.max() - zr.min() < 0.01 and zr.max() < -1.0, (z_hold, z.max(), zr)
+        print(f"vehicle {k}: held from t={t_hold:.2f} s at down {z_hold:.3f} m; lowest after {z.max():.4f} m; "
+              f"from +5 s on, {len(rest) / 250:.1f} s within [{zr.min():.4f}, {zr.max():.4f}] m")
     print(out[-1500:])

@@ -210,3 +210,19 @@ def test_real_sockets_carry_a_setpoint_to_the_follower_port():
         links.close()
         follower.close()
         vehicle.close()
+
+
+def test_a_leader_beyond_its_paths_envelope_is_not_forwarded():
+    from gvac.common import config
+    from gvac.common.scenario import trajectory_of
+    from gvac.offboard.formation_relay import envelope_of
+    speed, accel = envelope_of(trajectory_of(config.load("scenario", "figure8")))
+    assert speed == pytest.approx(1.5 * 2.0 + 1.0, abs=1e-4)          # the figure eight's 2 m/s peak
+    assert envelope_of(None) is None
+    said = []
+    r = Relay(1, {2: Follower((0.0, 2.0, 0.0), "leader")}, say=said.append, envelope=(4.0, 4.0))
+    r.take(home_position(2, HOME1))
+    r.take(heartbeat(1, *OFFBOARD))
+    sent = [len(r.take(leader_gpi(1.0 + k / 50, (0, 0, -2.0), (1.0 + 0.1 * k, 0, 0), 0.0))) for k in range(20)]
+    # 5 m/s² (0.1 m/s per 20 ms): beyond 4 once the 0.2 s slope sees it (its second sample on)
+    assert sent[0] == 1 and sum(sent[1:]) == 0 and "beyond its path's speed or acceleration" in said[-1]

@@ -33,9 +33,9 @@ from impair import ImpairmentProxy
 from gvac.common import config
 from gvac.common.config import ConfigError
 from gvac.common.formation import load_formation
-from gvac.common.scenario import start_altitude_m
+from gvac.common.scenario import start_altitude_m, trajectory_of
 from gvac.offboard.formation_link import RelayLinks, run_relay
-from gvac.offboard.formation_relay import Relay
+from gvac.offboard.formation_relay import Relay, envelope_of
 
 from gvac.apps.fly import child_setup, free_port, impairment_of, stop_child
 from gvac.apps.formation_report import report
@@ -160,8 +160,9 @@ def fly_formation(args) -> int:
     for stale in ("metrics.json", "sitl_stats.json"):
         (out / stale).unlink(missing_ok=True)
     links = Links(form.vehicles, impairment)
+    envelope = envelope_of(trajectory_of(leader))
     relay = Relay(1, {k + 1: f for k, f in enumerate(form.followers, start=1)},
-                  say=lambda *a: print(*a, flush=True))
+                  say=lambda *a: print(*a, flush=True), envelope=envelope)
     try:
         sitl_cmd, off_cmds = commands(args, form, leader, out, links)
         print(f"gvac fly: formation of {form.vehicles} ({form.source}), {'lockstep' if args.lockstep else 'real time'}; "

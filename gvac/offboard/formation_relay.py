@@ -20,7 +20,12 @@ What it reads, on the vehicles' ground-station links (one socket hears every sys
   setpoint is joined from its hover within PX4's 1 m/s vertical limit (the leader's take-off
   climb at 1.5 m/s, joined as a first setpoint, was joined over the ladder's longest 27 s and
   its velocity difference carried the follower's reference 15 m down, measured in process);
-  after it, the stream is taken point by point (setpoints_path.streamed);
+  after it, the stream is taken point by point (setpoints_path.streamed). A leader beyond
+  its path's envelope (``envelope_of``: 1.5 × its reference's largest speed and acceleration
+  + 1 m/s, 1 m/s²) is out of control — a leader whose controller died flies on the last
+  setpoint for PX4's COM_OF_LOSS_T (1 s) before its failsafe, and followers that followed it
+  were carried off and lost in the hold after it (measured: three of four runs) — and nothing
+  is forwarded;
 - each follower's HOME_POSITION (its local frame's origin: this SITL's EKF origin is its home,
   as a PX4 instance's GPS_GLOBAL_ORIGIN; 0.5 Hz on the ground link): nothing is sent to a
   follower before its home is known.
@@ -147,8 +152,11 @@ class Relay:
     ``followers``: {system id: Follower}; ``say``: where the changes are said (the leader
     flying or not, a follower's home known). ``counts``: what was heard, sent and withheld."""
 
-    def __init__(self, leader_sysid: int, followers: dict, say=print):
+    def __init__(self, leader_sysid: int, followers: dict, say=print, envelope=None):
+        """``envelope``: (speed [m/s], acceleration [m/s²]) beyond which the leader is out of
+        control (None: no such check; ``envelope_of``)."""
         self.leader_sysid, self.followers, self.say = leader_sysid, dict(followers), say
+        self.envelope = envelope
         self.track = LeaderTrack()
         self.homes: dict[int, tuple] = {}
         self.armed_offboard = False
@@ -182,7 +190,13 @@ class Relay:
         """The leader is a path to follow: armed, in OFFBOARD, above AIRBORNE_M; to start, its
         climb or descent below START_VZ_MPS too (module docstring)."""
         up = self.armed_offboard and msg.relative_alt >= AIRBORNE_M * 1000.0
-        return up and (self.forwarding or abs(msg.vz) <= START_VZ_MPS * 100.0)
+        return up and self.within_envelope() and (self.forwarding or abs(msg.vz) <= START_VZ_MPS * 100.0)
+
+    def within_envelope(self) -> bool:
+        if self.envelope is None:
+            return True
+        speed, accel = (math.sqrt(sum(x * x for x in w)) for w in (self.track.velocity(), self.track.accel()))
+        return speed <= self.envelope[0] and accel <= self.envelope[1]
 
     def _forward(self, msg) -> list[Setpoint]:
         flying = self.flying(msg)
@@ -190,7 +204,8 @@ class Relay:
             self.forwarding = flying
             self.say(f"[relay] leader (system {self.leader_sysid}) at t={msg.time_boot_ms / 1000.0:.2f} s: "
                      + ("flying: forwarded to the followers" if flying else
-                        "not flying its path (landed, landing or not in OFFBOARD): nothing forwarded"))
+                        "not flying its path (landed, landing, not in OFFBOARD or beyond its path's "
+                        "speed or acceleration): nothing forwarded"))
         if not flying:
             self.counts["withheld_not_flying"] += 1
             return []
@@ -210,6 +225,18 @@ class Relay:
         if self.rate_acked:
             return None
         return self.leader_sysid, (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e6 / LEADER_HZ, 0, 0, 0, 0, 0)
+
+
+def envelope_of(trajectory, dt_s: float = 0.01):
+    """(speed, acceleration) limits of a leader flying ``trajectory``: 1.5 × its path's largest
+    + 1 (m/s, m/s²); None without a path (the article's kind)."""
+    if trajectory is None:
+        return None
+    n = max(2, int(trajectory.duration_s / dt_s) + 1)
+    refs = [trajectory.at(k * dt_s) for k in range(n)]
+    v = max(math.sqrt(sum(x * x for x in r.v_ned_mps)) for r in refs)
+    a = max(math.sqrt(sum(x * x for x in r.a_ned_mps2)) for r in refs)
+    return 1.5 * v + 1.0, 1.5 * a + 1.0
 
 
 # the type_mask: nothing ignored (position, velocity, acceleration, yaw and yaw rate all set)

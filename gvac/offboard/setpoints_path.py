@@ -40,7 +40,12 @@ with a step instead flips the vehicle (GVAC's law with ±5 mm of position, ±5 m
 or ±2 cm/s² of acceleration noise on 0.2 s joins: lost within 2 s); through the filter the
 quantized stream is flown, the follower 3.5 cm RMSE from leader + offset in process (ω = 10:
 5.3 cm, 20: 3.2 cm; the filter lags a path's jerk j by about 10·j/ω³: 0.86 cm per m/s³ at 15
-rad/s). A point beyond the tolerance is joined as before (and ends the filter part).
+rad/s). A point beyond the tolerance is joined as before (and ends the filter part). A join
+from a stream (a hold, or a point beyond the tolerance) starts from the reference's position,
+velocity and acceleration, its jerk and snap dropped to the target's (0): from the filter's
+jerk and snap no duration of the ladder met the limits and the longest (27 s) carried the
+reference away (a hold at a random moment of the streamed figure eight moved it up to 3.4 km;
+with them dropped, the hold brakes within 4.4 m, at most 2.4 m/s, measured in process).
 
 A setpoint that sets no position (a velocity or an acceleration; a yaw rate without a yaw) is
 met from where the reference is: its position difference is −D₁·T/2 (``_free_start``), the
@@ -87,6 +92,7 @@ def _basis() -> np.ndarray:
 
 
 H = _basis()
+H_INT = [float(np.polynomial.polynomial.polyval(1.0, np.polynomial.polynomial.polyint(H[k, 0]))) for k in range(ORDERS)]
 B_GRID = np.stack([[np.polynomial.polynomial.polyval(GRID, H[k, n]) for k in range(ORDERS)]
                    for n in range(ORDERS)])            # [n, k, s]
 
@@ -120,13 +126,18 @@ def _free_start(D: np.ndarray, T: np.ndarray, free: np.ndarray) -> np.ndarray:
     nobody set (joined to p + vτ from the reference's own position, the velocity overshot by
     79 % at 1 m/s)."""
     Dc = np.repeat(D[None], len(T), axis=0)
-    Dc[:, 0, free] = -0.5 * T[:, None] * D[None, 1, free]
+    # the velocity difference fading as H₀ with its own derivatives as H₁…H₃ (∫H₀ = ½): its
+    # acceleration, jerk and snap differences leave D₂T²∫H₁ + … behind too (a hold from a
+    # reference accelerating at 3.4 m/s² away, with −D₁·T/2 alone, sped on to 5.4 m/s and 11 m)
+    shift = sum(T[:, None] ** k * H_INT[k - 1] * D[None, k, free] for k in range(1, ORDERS))
+    Dc[:, 0, free] = -shift
     return Dc
 
 
 def join_duration(D: np.ndarray, lim: JoinLimits, free=None) -> tuple[float, np.ndarray]:
     """The shortest T of ``LADDER_S`` whose join from the difference ``D`` [k, d] stays within
-    ``lim`` (or within D's own start where that is above a limit); the longest tried if none.
+    ``lim`` (or within D's own start where that is above a limit); if none, the one that exceeds
+    them least.
     ``free`` (d,): columns whose position nobody set (``_free_start``). (T, the D for T)."""
     T = LADDER_S[LADDER_S <= MAX_JOIN_S]
     Dc = _free_start(D, T, np.zeros(4, dtype=bool) if free is None else np.asarray(free))
@@ -137,10 +148,13 @@ def join_duration(D: np.ndarray, lim: JoinLimits, free=None) -> tuple[float, np.
               (np.linalg.norm(e[:, 2, :, :3], axis=-1), lim.accel_mps2, np.linalg.norm(D[2, :3])),
               (np.linalg.norm(e[:, 3, :, :3], axis=-1), lim.jerk_mps3, np.linalg.norm(D[3, :3])),
               (np.abs(e[:, 1, :, 3]), lim.yaw_rate_radps, abs(D[1, 3])))
-    ok = np.ones(len(T), dtype=bool)
+    worst = np.zeros(len(T))                  # each T's largest peak / its limit
     for peak, limit, start in checks:
-        ok &= peak.max(axis=1) <= max(limit, start) * (1.0 + 1e-9)
-    c = int(np.argmax(ok)) if ok.any() else len(T) - 1
+        worst = np.maximum(worst, peak.max(axis=1) / max(limit, start, 1e-12))
+    ok = worst <= 1.0 + 1e-9
+    # none within the limits: the T that exceeds them least (the longest, taken before, carried
+    # a free position's −D₁·T/2 and the jerk and snap differences' T³, T⁴ kilometres away)
+    c = int(np.argmax(ok)) if ok.any() else int(np.argmin(worst))
     return float(T[c]), Dc[c]
 
 
@@ -251,6 +265,9 @@ class SetpointPath:
 
     def _join(self, t_s: float, now: np.ndarray, x: np.ndarray, free=None) -> None:
         self.t0 = self.t_target = t_s
+        if self.F is not None:                     # from a stream: its jerk and snap dropped (``hold``)
+            now = now.copy()
+            now[3:] = x[3:]
         self.F = None                              # the join starts from the whole reference
         self.T, self.D = join_duration(now - x, self.limits, free)
         self.target = now - self.D                 # x, but a free position where the join ends it
