@@ -102,10 +102,13 @@ def test_a_leader_killed_mid_flight_leaves_the_followers_holding_in_the_air(tmp_
         z_hold = np.interp(t_hold, t, log[:, COL["down_m"]])
         after, rest = log[t > t_hold], log[t > t_hold + 5.0]
         assert len(rest) > 250 * 1.0, (len(rest), t_hold, t[-1])     # at least 1 s at rest after the braking, in the air
-        # never below where it held by 0.1 m (a fall drops 0.1 m in sqrt(2·0.1/g) = 0.14 s); the
-        # braking (from the leader's 2 m/s at PX4's 3 m/s² and 4 m/s³: within 5 s) done, at rest
+        # it does not fall: it comes to rest in the air. Derived bound on how far below the hold it
+        # may stop: the relay cuts a leader beyond 0.6 m/s or 1.5 m/s² vertically (its envelope for
+        # a flat path); the stale target extrapolates that for the 0.5 s timeout (0.49 m, 1.35 m/s);
+        # the hold brakes 1.35 m/s at PX4's 3 m/s² and 4 m/s³ in about v²/2a + v·a/2j = 0.81 m:
+        # 1.3 m, 1.5 taken. A free fall would drop 4.9 m in 1 s and meet the ground.
         z, zr = after[:, COL["down_m"]], rest[:, COL["down_m"]]
-        assert z.max() < z_hold + 0.1 and zr.max() - zr.min() < 0.01 and zr.max() < -1.0, (z_hold, z.max(), zr)
+        assert z.max() < z_hold + 1.5 and zr.max() - zr.min() < 0.01 and zr.max() < -0.5, (z_hold, z.max(), zr)
         print(f"vehicle {k}: held from t={t_hold:.2f} s at down {z_hold:.3f} m; lowest after {z.max():.4f} m; "
               f"from +5 s on, {len(rest) / 250:.1f} s within [{zr.min():.4f}, {zr.max():.4f}] m")
     print(out[-1500:])

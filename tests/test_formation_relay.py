@@ -216,11 +216,12 @@ def test_a_leader_beyond_its_paths_envelope_is_not_forwarded():
     from gvac.common import config
     from gvac.common.scenario import trajectory_of
     from gvac.offboard.formation_relay import envelope_of
-    speed, accel = envelope_of(trajectory_of(config.load("scenario", "figure8")))
-    assert speed == pytest.approx(1.5 * 2.0 + 1.0, abs=1e-4)          # the figure eight's 2 m/s peak
+    env = envelope_of(trajectory_of(config.load("scenario", "figure8")))
+    assert env[0] == pytest.approx(1.2 * 2.0 + 0.5, abs=1e-4)          # the figure eight's 2 m/s peak
+    assert env[2] == pytest.approx(0.6, abs=1e-9) and env[3] == pytest.approx(1.5, abs=1e-9)   # flat: no vertical
     assert envelope_of(None) is None
     said = []
-    r = Relay(1, {2: Follower((0.0, 2.0, 0.0), "leader")}, say=said.append, envelope=(4.0, 4.0))
+    r = Relay(1, {2: Follower((0.0, 2.0, 0.0), "leader")}, say=said.append, envelope=(4.0, 4.0, 0.6, 1.5))
     r.take(home_position(2, HOME1))
     r.take(heartbeat(1, *OFFBOARD))
     sent = [len(r.take(leader_gpi(1.0 + k / 50, (0, 0, -2.0), (1.0 + 0.1 * k, 0, 0), 0.0))) for k in range(20)]

@@ -21,8 +21,8 @@ What it reads, on the vehicles' ground-station links (one socket hears every sys
   climb at 1.5 m/s, joined as a first setpoint, was joined over the ladder's longest 27 s and
   its velocity difference carried the follower's reference 15 m down, measured in process);
   after it, the stream is taken point by point (setpoints_path.streamed). A leader beyond
-  its path's envelope (``envelope_of``: 1.5 × its reference's largest speed and acceleration
-  + 1 m/s, 1 m/s²) is out of control — a leader whose controller died flies on the last
+  its path's envelope (``envelope_of``: 1.2 × its reference's largest horizontal and vertical
+  speed and acceleration + a margin) is out of control — a leader whose controller died flies on the last
   setpoint for PX4's COM_OF_LOSS_T (1 s) before its failsafe, and followers that followed it
   were carried off and lost in the hold after it (measured: three of four runs) — and nothing
   is forwarded;
@@ -153,8 +153,8 @@ class Relay:
     flying or not, a follower's home known). ``counts``: what was heard, sent and withheld."""
 
     def __init__(self, leader_sysid: int, followers: dict, say=print, envelope=None):
-        """``envelope``: (speed [m/s], acceleration [m/s²]) beyond which the leader is out of
-        control (None: no such check; ``envelope_of``)."""
+        """``envelope``: (horizontal speed, acceleration, vertical speed, acceleration) [m/s,
+        m/s²] beyond which the leader is out of control (None: no such check; ``envelope_of``)."""
         self.leader_sysid, self.followers, self.say = leader_sysid, dict(followers), say
         self.envelope = envelope
         self.track = LeaderTrack()
@@ -195,8 +195,9 @@ class Relay:
     def within_envelope(self) -> bool:
         if self.envelope is None:
             return True
-        speed, accel = (math.sqrt(sum(x * x for x in w)) for w in (self.track.velocity(), self.track.accel()))
-        return speed <= self.envelope[0] and accel <= self.envelope[1]
+        v, a = self.track.velocity(), self.track.accel()
+        now = (math.hypot(v[0], v[1]), math.hypot(a[0], a[1]), abs(v[2]), abs(a[2]))
+        return all(x <= lim for x, lim in zip(now, self.envelope))
 
     def _forward(self, msg) -> list[Setpoint]:
         flying = self.flying(msg)
@@ -228,15 +229,17 @@ class Relay:
 
 
 def envelope_of(trajectory, dt_s: float = 0.01):
-    """(speed, acceleration) limits of a leader flying ``trajectory``: 1.5 × its path's largest
-    + 1 (m/s, m/s²); None without a path (the article's kind)."""
+    """Limits of a leader flying ``trajectory``: (horizontal speed, horizontal acceleration,
+    vertical speed, vertical acceleration) = 1.2 × its path's largest + (0.5 m/s, 0.5 m/s²,
+    0.6 m/s, 1.5 m/s²) (the vertical margins: a take-off's settling, 0.4 m/s and 1.1 m/s²
+    measured); None without a path (the article's kind)."""
     if trajectory is None:
         return None
     n = max(2, int(trajectory.duration_s / dt_s) + 1)
     refs = [trajectory.at(k * dt_s) for k in range(n)]
-    v = max(math.sqrt(sum(x * x for x in r.v_ned_mps)) for r in refs)
-    a = max(math.sqrt(sum(x * x for x in r.a_ned_mps2)) for r in refs)
-    return 1.5 * v + 1.0, 1.5 * a + 1.0
+    peak = [max(f(r) for r in refs) for f in (lambda r: math.hypot(*r.v_ned_mps[:2]), lambda r: math.hypot(*r.a_ned_mps2[:2]),
+                                              lambda r: abs(r.v_ned_mps[2]), lambda r: abs(r.a_ned_mps2[2]))]
+    return tuple(1.2 * p + m for p, m in zip(peak, (0.5, 0.5, 0.6, 1.5)))
 
 
 # the type_mask: nothing ignored (position, velocity, acceleration, yaw and yaw rate all set)

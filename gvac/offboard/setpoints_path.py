@@ -27,8 +27,9 @@ setpoint whose target is the one being flown (the same setpoint again, or a stre
 point on the same extrapolation, to ``SAME``) changes nothing: the join under way goes on.
 
 A stream (``streamed``): a fully set setpoint (position, velocity, acceleration, yaw) whose
-target is within ``STREAM_TOL`` of the target being flown (5 cm, 0.25 m/s, 1.5 m/s², 0.05 rad,
-0.25 rad/s) is no new join. The target is swapped and its difference from the one flown goes
+target is within ``STREAM_TOL`` of the target being flown (0.25 m, 0.5 m/s, 3 m/s², 0.1 rad,
+0.5 rad/s: a point read 0.1 s late, stamped when read, lags a 2 m/s stream by 0.2 m) is no
+new join. The target is swapped and its difference from the one flown goes
 into a filter part F: reference = target + the join under way + F, F decaying as
 x⁽⁵⁾ + 5ωx⁽⁴⁾ + 10ω²x⁽³⁾ + 10ω³x'' + 5ω⁴x' + ω⁵x = 0 (five poles at −ω, ω = ``STREAM_RAD_S``,
 15 rad/s; exp(Aτ) in closed form, ``stream_decay``), so the reference does not move at the
@@ -160,7 +161,7 @@ def join_duration(D: np.ndarray, lim: JoinLimits, free=None) -> tuple[float, np.
 
 # a stream: a fully set setpoint whose target differs from the one being flown by at most this
 # (position [m], velocity [m/s], acceleration [m/s²], yaw [rad], yaw rate [rad/s])
-STREAM_TOL = np.array([0.05, 0.25, 1.5, 0.05, 0.25])
+STREAM_TOL = np.array([0.25, 0.5, 3.0, 0.1, 0.5])
 STREAM_RAD_S = 15.0                          # the stream filter's five poles [rad/s] (module docstring)
 _N = np.diag(np.ones(ORDERS - 1), 1)
 _N[-1] = [-math.comb(ORDERS, k) * STREAM_RAD_S ** (ORDERS - k) for k in range(ORDERS)]
