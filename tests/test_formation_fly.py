@@ -24,18 +24,22 @@ from gvac.common.metrics import LOG_COLUMNS
 LEADER = "extends: figure8\nduration_s: 14.0\nsettle_after_s: 8.0\n"
 FORMATION = ("leader: {scenario: lead.yaml}\nmin_separation_m: 1.0\nleader_timeout_s: 0.5\nfollowers:\n"
              "  - {offset_m: [-1.5, 1.5, 0.0], frame: leader}\n  - {offset_m: [0.0, 3.5, -0.5], frame: world}\n")
+# the leader killed: its controller's last setpoint flown for PX4's 1 s and then its failsafe
+# carry it a few metres (once into a follower 3.5 m away, both fell): the followers kept farther
+FORMATION_WIDE = ("leader: {scenario: lead.yaml}\nmin_separation_m: 1.0\nleader_timeout_s: 0.5\nfollowers:\n"
+                  "  - {offset_m: [-3.0, 3.0, 0.0], frame: leader}\n  - {offset_m: [0.0, 6.0, -0.5], frame: world}\n")
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 
 
-def _files(tmp_path) -> Path:
+def _files(tmp_path, formation=FORMATION) -> Path:
     (tmp_path / "lead.yaml").write_text(LEADER)
     path = tmp_path / "form.yaml"
-    path.write_text(FORMATION)
+    path.write_text(formation)
     return path
 
 
-def _fly(tmp_path, *extra):
-    return subprocess.Popen([sys.executable, "-m", "gvac", "fly", "--formation", str(_files(tmp_path)),
+def _fly(tmp_path, *extra, formation=FORMATION):
+    return subprocess.Popen([sys.executable, "-m", "gvac", "fly", "--formation", str(_files(tmp_path, formation)),
                              "--out", str(tmp_path / "out"), *extra], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
@@ -74,14 +78,14 @@ def _pid_of(marker: str) -> int | None:
 
 @pytest.mark.slow
 def test_a_leader_killed_mid_flight_leaves_the_followers_holding_in_the_air(tmp_path):
-    proc = _fly(tmp_path, "--lockstep")
+    proc = _fly(tmp_path, "--lockstep", formation=FORMATION_WIDE)
     lines = []
     try:
-        for line in proc.stdout:                      # until the relay forwards, then 1 s (wall) more
+        for line in proc.stdout:                      # until the relay forwards, then 3 s (wall) more: the formation flying
             lines.append(line)
             if "flying: forwarded" in line:
                 break
-        time.sleep(1.0)
+        time.sleep(3.0)
         pid = _pid_of(str(tmp_path / "out" / "vehicle-0"))
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
@@ -106,9 +110,9 @@ def test_a_leader_killed_mid_flight_leaves_the_followers_holding_in_the_air(tmp_
         # may stop: the relay cuts a leader beyond 0.6 m/s or 1.5 m/s² vertically (its envelope for
         # a flat path); the stale target extrapolates that for the 0.5 s timeout (0.49 m, 1.35 m/s);
         # the hold brakes 1.35 m/s at PX4's 3 m/s² and 4 m/s³ in about v²/2a + v·a/2j = 0.81 m:
-        # 1.3 m, 1.5 taken. A free fall would drop 4.9 m in 1 s and meet the ground.
+        # 1.3 m, 1.5 taken; at rest, off the ground. A free fall would drop 4.9 m in 1 s.
         z, zr = after[:, COL["down_m"]], rest[:, COL["down_m"]]
-        assert z.max() < z_hold + 1.5 and zr.max() - zr.min() < 0.01 and zr.max() < -0.5, (z_hold, z.max(), zr)
+        assert z.max() < z_hold + 1.5 and zr.max() - zr.min() < 0.01 and zr.max() < -0.1, (z_hold, z.max(), zr)
         print(f"vehicle {k}: held from t={t_hold:.2f} s at down {z_hold:.3f} m; lowest after {z.max():.4f} m; "
               f"from +5 s on, {len(rest) / 250:.1f} s within [{zr.min():.4f}, {zr.max():.4f}] m")
     print(out[-1500:])

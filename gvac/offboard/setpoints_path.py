@@ -43,7 +43,8 @@ quantized stream is flown, the follower 3.5 cm RMSE from leader + offset in proc
 5.3 cm, 20: 3.2 cm; the filter lags a path's jerk j by about 10·j/ω³: 0.86 cm per m/s³ at 15
 rad/s). A point beyond the tolerance is joined as before (and ends the filter part). A join
 from a stream (a hold, or a point beyond the tolerance) starts from the reference's position,
-velocity and acceleration, its jerk and snap dropped to the target's (0): from the filter's
+velocity and acceleration, the filter part's jerk and snap dropped (a join under way keeps its
+own: dropping them too, a hold in the middle of the first join flipped the vehicle): from the filter's
 jerk and snap no duration of the ladder met the limits and the longest (27 s) carried the
 reference away (a hold at a random moment of the streamed figure eight moved it up to 3.4 km;
 with them dropped, the hold brakes within 4.4 m, at most 2.4 m/s, measured in process).
@@ -266,9 +267,9 @@ class SetpointPath:
 
     def _join(self, t_s: float, now: np.ndarray, x: np.ndarray, free=None) -> None:
         self.t0 = self.t_target = t_s
-        if self.F is not None:                     # from a stream: its jerk and snap dropped (``hold``)
+        if self.F is not None:                     # from a stream: the filter part's jerk and snap dropped
             now = now.copy()
-            now[3:] = x[3:]
+            now[3:] -= (stream_decay(t_s - self.tF) @ self.F)[3:]
         self.F = None                              # the join starts from the whole reference
         self.T, self.D = join_duration(now - x, self.limits, free)
         self.target = now - self.D                 # x, but a free position where the join ends it
