@@ -47,7 +47,7 @@ velocity and acceleration, the filter part's jerk and snap dropped (a join under
 own: dropping them too, a hold in the middle of the first join flipped the vehicle): from the filter's
 jerk and snap no duration of the ladder met the limits and the longest (27 s) carried the
 reference away (a hold at a random moment of the streamed figure eight moved it up to 3.4 km;
-with them dropped, the hold brakes within 4.4 m, at most 2.4 m/s, measured in process).
+with them dropped, the hold brakes within 4.6 m, at most 2.4 m/s, measured in process).
 
 A setpoint that sets no position (a velocity or an acceleration; a yaw rate without a yaw) is
 met from where the reference is: its position difference is −D₁·T/2 (``_free_start``), the
