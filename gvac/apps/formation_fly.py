@@ -18,6 +18,10 @@ mid-flight stalls every vehicle's lockstep for that long, and a controller calls
 stale after 1.5 s of wall time. ``--impair SPEC`` (real time) is put on every controller's
 link to its vehicle and on every relay → follower link (an impairment proxy each); the ground
 links (vehicles → relay) are not impaired (one socket hears them all: a proxy answers one peer).
+Stopping: SIGINT (Ctrl-C; the children run in their own process groups) sends each controller
+SIGTERM (each lands: its ``--on-stop land``), then the SITL; if ``gvac fly`` dies, the kernel
+sends the children SIGTERM (PR_SET_PDEATHSIG, as ``gvac fly`` alone). A controller that does not
+finish within the budget is stopped and counted as failed (124).
 Out: ``OUT/vehicle-k/`` (each controller's log.csv, metrics.json, offboard.log), ``OUT/sitl.log``,
 ``OUT/sitl_stats.json`` and ``OUT/metrics.json`` (``formation_report``).
 """
