@@ -3,6 +3,8 @@ system id and spawn point; gvac offboard on the link instance I sends to, locked
 a flag that contradicts the instance refused with one line, exit 2 (docs/fleet.md)."""
 import math
 
+import numpy as np
+
 import pytest
 
 from flight_common.frames import global_to_ned
@@ -127,3 +129,35 @@ def test_a_fleet_is_on_consecutive_instances_and_refuses_port_flags():
             fleet_options(parse("sitl", *argv), SitlOptions())
         assert named in str(e.value)
     assert len(fleet_options(parse("sitl", "--vehicles", "2", "--gcs", "off"), SitlOptions(gcs_remote=None))) == 2
+
+
+def _measured(plant, steps: int = 200) -> np.ndarray:
+    """The measured attitude and position after ``steps`` physics steps at hover thrust."""
+    hover = plant.vehicle.mass_kg * plant.vehicle.gravity_mps2
+    out = []
+    for _ in range(steps):
+        plant.command_wrench(hover, (0.0, 0.0, 0.0))
+        plant.step()
+        m = plant.measure()
+        out.append((*m.q_ned_frd, *m.p_ned_m))
+    return np.array(out)
+
+
+def test_instance_i_draws_from_the_scenarios_seed_plus_i():
+    """A fleet's vehicles are not clones: instance I's plant is the scenario's with seed + I
+    (noise and turbulence), so instance 0 flies the scenario's own draws and instance 3 the ones
+    of the same scenario with seed + 3, alone or in a fleet."""
+    import dataclasses
+
+    import gvac.common.config as config
+    from gvac.apps.fleet_args import instance_plant
+    from gvac.sim.flight import make_plant
+    vehicle, scen = config.load("vehicle", "default"), config.load("scenario", "gust")
+    def plant_of(s):
+        p = make_plant(vehicle, s, 1000.0)
+        p.disturbance_t0 = float("inf")          # as the SITL's: the schedule starts at arming
+        return p
+    zero, three = (_measured(instance_plant(vehicle, scen, 1000.0, i)) for i in (0, 3))
+    assert np.array_equal(zero, _measured(plant_of(scen)))
+    assert np.array_equal(three, _measured(plant_of(dataclasses.replace(scen, seed=scen.seed + 3))))
+    assert np.abs(zero - three).max() > 1e-4          # noise of 5e-4 rad and m: other draws

@@ -124,20 +124,17 @@ def cmd_sitl(args) -> int:
 
     from sitl_plant.autopilot.server import SitlOptions, SitlServer
 
-    from gvac.apps.fleet_args import describe_instance, run_fleet, sitl_with_instance
+    from gvac.apps.fleet_args import describe_instance, instance_plant, run_fleet, sitl_with_instance
 
     import gvac.common.config as config
-    from gvac.sim.flight import make_plant
 
     _positive("--physics-rate", args.physics_rate)
     _positive("--lockstep-wait", args.lockstep_wait, "s")
     vehicle = config.load("vehicle", args.vehicle)
     scen = config.load("scenario", args.scenario)
 
-    def new_plant():
-        plant = make_plant(vehicle, scen, args.physics_rate or scen.physics_rate_hz)
-        plant.disturbance_t0 = float("inf")       # the scenario's clock starts at the first arming
-        return plant
+    def new_plant(instance: int):
+        return instance_plant(vehicle, scen, args.physics_rate or scen.physics_rate_hz, instance)
     gcs = None if args.gcs == "off" else _hostport(args.gcs)
     opts = SitlOptions(offboard_remote=_hostport(args.offboard), offboard_local_port=args.offboard_local_port,
                        gcs_remote=gcs, gcs_local_port=args.gcs_local_port, lockstep=args.lockstep,
@@ -156,7 +153,7 @@ def cmd_sitl(args) -> int:
     if args.instance is not None:
         print(describe_instance(opts, args.instance), flush=True)
     try:
-        server = SitlServer(new_plant(), opts)
+        server = SitlServer(new_plant(args.instance or 0), opts)
     except OSError as e:
         raise ConfigError(f"command line: cannot open the SITL's ports: {e.strerror or e}") from None
 

@@ -167,8 +167,21 @@ def _said_by(system_id: int):
     return say
 
 
+def instance_plant(vehicle, scen, rate_hz: float, instance: int):
+    """Instance I's plant: the scenario's noise, turbulence and dispersions drawn from its seed
+    + I, so that a fleet's vehicles are not clones and vehicle I flies the same alone and in a
+    fleet (instance 0: the scenario's own seed); its disturbance clock starts at its first
+    arming."""
+    import dataclasses
+
+    from gvac.sim.flight import make_plant
+    plant = make_plant(vehicle, dataclasses.replace(scen, seed=scen.seed + instance), rate_hz)
+    plant.disturbance_t0 = float("inf")
+    return plant
+
+
 def run_fleet(args, options, new_plant) -> int:
-    """Build the fleet (``new_plant()``: one vehicle's plant) and run it until SIGINT/SIGTERM."""
+    """Build the fleet (``new_plant(instance)``: that vehicle's plant) and run it until SIGINT/SIGTERM."""
     import signal
 
     from sitl_plant.autopilot.fleet import Fleet
@@ -177,7 +190,7 @@ def run_fleet(args, options, new_plant) -> int:
     servers = []
     try:
         for opts in fleet_options(args, options):
-            servers.append(SitlServer(new_plant(), opts, log=_said_by(opts.system_id)))
+            servers.append(SitlServer(new_plant(opts.system_id - 1), opts, log=_said_by(opts.system_id)))
     except OSError as e:
         for srv in servers:
             srv.close()
