@@ -9,10 +9,11 @@ so no controller binds the shared 14549, and instances 100… keep clear of the 
 and of bench_fleet.py's 20–69),
 the article's scenario cut to ``--seconds``. Then each vehicle named by ``--alone`` flown alone
 (``gvac sitl --instance I --lockstep``, one controller). Printed: the fleet's wall time and
-sim seconds per wall second (the whole session: controllers' start-up, take-off, landing), whether every controller exited 0, and for each vehicle flown alone the
-largest difference of its log (every column) between the two flights. Each vehicle of the
-fleet is the same vehicle with the same seeds (``gvac sitl --vehicles`` builds each from
-the one scenario), so it is also compared with vehicle 0 of the fleet.
+sim seconds per wall second (the whole session: controllers' start-up, take-off, landing),
+whether every controller exited 0, and for each vehicle flown alone the largest difference of
+its log (every column) between the two flights. Each vehicle draws from the scenario's seed +
+its instance (``gvac.apps.fleet_args.instance_plant``); the article's scenario has no noise
+nor turbulence, so each is also compared with the fleet's first vehicle.
 """
 from __future__ import annotations
 

@@ -77,7 +77,24 @@ def test_separation_refused_with_the_pair_named(tmp_path):
         load_formation(_write(tmp_path, text))
     with pytest.raises(ConfigError, match=r"the leader and follower 1 \(leader frame\) come 0\.900 m"):
         check_separation([Follower((0.0, 0.0, -0.9), "leader")], 1.0, "x")
-    check_separation([Follower((0.0, 0.0, -1.0), "leader")], 1.0, "x")        # exactly the minimum: taken
+    check_separation([Follower((0.0, 1.0, 0.0), "leader")], 1.0, "x")         # exactly the minimum: taken
+    # one above the other: 5 m apart, but 0 m horizontally (leader frame: at every yaw), or 0.6 m
+    # across frames at the yaw that lines them up (|3.0| − |2.4|), whatever the height between them
+    with pytest.raises(ConfigError, match=r"the leader and follower 1 \(leader frame\) come 0\.000 m apart "
+                                          r"horizontally .* one above the other is refused"):
+        check_separation([Follower((0.0, 0.0, -5.0), "leader")], 1.0, "x")
+    with pytest.raises(ConfigError, match=r"follower 1 \(leader frame\) and follower 2 \(world frame\) come "
+                                          r"0\.600 m apart horizontally"):
+        check_separation([Follower((0.0, 3.0, 0.0), "leader"), Follower((2.4, 0.0, -3.0), "world")], 1.0, "x")
+
+
+def test_a_follower_placed_near_the_ground_is_refused():
+    """Under a leader whose path goes down to 2 m, 1.2 m down leaves 0.8 m (< 1 m): refused with the
+    follower named; 1.0 m down leaves exactly 1 m: taken."""
+    from gvac.common.formation import check_floor
+    with pytest.raises(ConfigError, match=r"f: followers\[1\]\.offset_m\[2\]: 1\.2 m down .* puts follower 2 at 0\.80 m"):
+        check_floor([Follower((0.0, 2.0, 0.0), "leader"), Follower((0.0, 4.0, 1.2), "world")], 2.0, "f")
+    check_floor([Follower((0.0, 2.0, 1.0), "leader")], 2.0, "f")
 
 
 def test_the_presets():
@@ -88,3 +105,16 @@ def test_the_presets():
         every = [Follower((0.0, 0.0, 0.0), "leader"), *f.followers]
         closest = min(pair_min_distance(a, b) for i, a in enumerate(every) for b in every[i + 1:])
         assert closest == pytest.approx(1.5) and closest >= f.min_separation_m
+
+
+def test_gvac_fly_refuses_a_follower_under_the_figure8s_floor_before_any_process(tmp_path):
+    """The figure eight flies 2 m up: a follower 1.5 m down would be 0.5 m up. Refused, exit 2,
+    nothing written."""
+    import subprocess
+    import sys
+    f = _write(tmp_path, "leader: {scenario: figure8}\nfollowers: [{offset_m: [0.0, 2.0, 1.5], frame: world}]\n")
+    r = subprocess.run([sys.executable, "-m", "gvac", "fly", "--formation", str(f), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "followers[0].offset_m[2]: 1.5 m down from a leader whose path goes as low as 2.00 m" in r.stderr
+    assert not (tmp_path / "o").exists()

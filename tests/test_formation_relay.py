@@ -227,3 +227,39 @@ def test_a_leader_beyond_its_paths_envelope_is_not_forwarded():
     sent = [len(r.take(leader_gpi(1.0 + k / 50, (0, 0, -2.0), (1.0 + 0.1 * k, 0, 0), 0.0))) for k in range(20)]
     # 5 m/s² (0.1 m/s per 20 ms): beyond 4 once the 0.2 s slope sees it (its second sample on)
     assert sent[0] == 1 and sum(sent[1:]) == 0 and "beyond its path's speed or acceleration" in said[-1]
+
+
+def test_once_the_leader_stops_being_a_path_it_is_not_followed_again_in_that_flight():
+    """Forwarding that ended (here: the leader left OFFBOARD) is latched off: back in OFFBOARD
+    the leader is not followed again, so a follower that holds is never sent a new first join."""
+    r = flying_relay({2: Follower((0.0, 3.0, 0.0), "world")})
+    assert len(r.take(leader_gpi(5.0, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0), 0.0))) == 1
+    r.take(heartbeat(1, mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4 << 16))
+    assert r.take(leader_gpi(5.02, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0), 0.0)) == []
+    r.take(heartbeat(1, *OFFBOARD))
+    assert r.take(leader_gpi(5.04, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0), 0.0)) == [] and r.withdrawn
+    assert r.counts["withheld_not_flying"] == 2
+
+
+def test_no_target_below_the_floor_above_the_followers_home():
+    """A follower 1.5 m below a leader at 1.2 m would be sent 0.3 m under the ground's 0.0: the
+    target is put at FLOOR_M (0.5 m) above its home and its descent taken out; above the floor
+    the target is untouched."""
+    from gvac.offboard.formation_relay import FLOOR_M
+    r = flying_relay({2: Follower((0.0, 3.0, 1.5), "world")})
+    (sp,) = r.take(leader_gpi(5.0, (0.0, 0.0, -1.2), (0.0, 0.0, 0.3), 0.0))
+    assert sp.p_ned_m[2] == -FLOOR_M and sp.v_ned_mps[2] == 0.0
+    (sp,) = r.take(leader_gpi(5.02, (0.0, 0.0, -2.4), (0.0, 0.0, 0.0), 0.0))
+    assert sp.p_ned_m[2] == pytest.approx(-2.4 + 1.5, abs=0.002) and sp.p_ned_m[2] < -FLOOR_M
+
+
+def test_a_duplicated_leader_sample_is_counted_and_changes_nothing():
+    """A datagram twice (an impaired link duplicates): the second is no reboot, keeps the
+    acceleration window and forwards nothing."""
+    r = flying_relay({2: Follower((0.0, 3.0, 0.0), "world")})
+    for k in range(10):
+        sps = r.take(leader_gpi(1.0 + k / LEADER_HZ, (0.0, 0.0, -2.0), (1.0 + 0.05 * k, 0.0, 0.0), 0.0))
+    again = r.take(leader_gpi(1.0 + 9 / LEADER_HZ, (0.0, 0.0, -2.0), (1.45, 0.0, 0.0), 0.0))
+    assert again == [] and r.counts["leader_repeats"] == 1 and len(r.track.hist) == 10
+    (sp,) = r.take(leader_gpi(1.0 + 10 / LEADER_HZ, (0.0, 0.0, -2.0), (1.5, 0.0, 0.0), 0.0))
+    assert sp.a_ned_mps2[0] == pytest.approx(2.5, abs=1e-9)          # 5 cm/s per 20 ms, the window kept

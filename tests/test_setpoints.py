@@ -134,6 +134,33 @@ def test_a_step_is_joined_continuous_through_snap_within_px4s_limits():
         assert d[15:17] == pytest.approx(x[16:18], abs=1e-5)
 
 
+def test_a_small_position_step_is_a_join_and_a_fully_set_streamed_point_is_filtered():
+    """Only a point that sets position, velocity, acceleration and yaw is a stream's next point
+    (no new join: the target swapped, the difference decaying through the five-pole filter);
+    a position-only 0.2 m step is joined within PX4's limits, as before the filter."""
+    hold = (0.0, 0.0, -2.0)
+    path = SetpointPath(Hover(hold, 0.0, 60.0))
+    path.take(1.0, _sp(p=hold, yaw=0.0))
+    path.take(20.0, _sp(p=(0.2, 0.0, -2.0)))                   # position only
+    t0, T = path.joins[-1]
+    assert t0 == 20.0 and path.swaps == 0
+    f = [path.at(t) for t in np.linspace(t0, t0 + T, 2001)]
+    lim = JoinLimits()
+    assert max(np.linalg.norm(x.a_ned_mps2) for x in f) <= lim.accel_mps2 + 1e-9
+    assert max(np.linalg.norm(x.j_ned_mps3) for x in f) <= lim.jerk_mps3 + 1e-9
+    # a stream: p, v, a, yaw all set, 0.1 m from the point flown (within STREAM_TOL)
+    t1, joins = t0 + T + 1.0, len(path.joins)
+    before = _vec(path.at(t1))
+    path.take(t1, _sp(p=(0.3, 0.0, -2.0), v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0), yaw=0.0))
+    assert len(path.joins) == joins and path.swaps == 1
+    assert _vec(path.at(t1)) == pytest.approx(before, abs=1e-12)          # no step at the swap
+    # five poles at −15 rad/s: the 0.1 m left after τ is 0.1·e^(−15τ)·Σ_{k<5}(15τ)^k/k!
+    for tau in (0.2, 0.5, 1.0):
+        w = 15.0 * tau
+        left = 0.1 * math.exp(-w) * sum(w ** k / math.factorial(k) for k in range(5))
+        assert 0.3 - path.at(t1 + tau).p_ned_m[0] == pytest.approx(left, rel=1e-9, abs=1e-12)
+
+
 def test_a_velocity_setpoint_moves_from_where_the_reference_is_and_a_hold_stops_it_there():
     path = SetpointPath(Hover((1.0, 2.0, -2.0), 0.3, 60.0))
     path.take(0.0, _sp(v=(1.0, 0.0, 0.0)))          # 1 m/s north, from (1, 2)

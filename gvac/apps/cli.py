@@ -130,6 +130,8 @@ def cmd_sitl(args) -> int:
 
     _positive("--physics-rate", args.physics_rate)
     _positive("--lockstep-wait", args.lockstep_wait, "s")
+    if args.lockstep_wait == float("inf"):           # never falling back: no failsafe could act
+        raise ConfigError("command line: --lockstep-wait: must be finite, got inf")
     vehicle = config.load("vehicle", args.vehicle)
     scen = config.load("scenario", args.scenario)
 

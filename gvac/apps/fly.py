@@ -237,8 +237,12 @@ def fly(args) -> int:
     ap = getattr(args, "autopilot", "px4") == "ardupilot"
     if ap and args.output != "rates":
         raise ConfigError("--autopilot ardupilot needs --output rates: ArduPilot has no torque input")
-    if not args.lockstep_wait > 0.0:
-        raise ConfigError(f"command line: --lockstep-wait: must be > 0 s, got {args.lockstep_wait}")
+    from gvac.offboard.node import OffboardOptions
+    from gvac.offboard.supervise import LOCKSTEP_PATIENCE
+    patience = OffboardOptions().stale_timeout_s * LOCKSTEP_PATIENCE
+    if not 0.0 < args.lockstep_wait < patience:
+        raise ConfigError(f"command line: --lockstep-wait: must be > 0 s and below the controller's lockstep "
+                          f"patience {patience:g} s (docs/law.md), got {args.lockstep_wait}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("metrics.json", "sitl_stats.json", "flight.ulg"):   # a previous flight's: not this one's

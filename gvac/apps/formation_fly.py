@@ -13,7 +13,7 @@ controllers' ports (``--offboard-ports``, each a free port the controller then b
 taken meanwhile by a stranger fails that controller at bind, and the run stops), its own ports
 free ones. Each controller locks onto its system id (``--sysid``).
 
-Decisions: ``--lockstep-wait`` is the SITL's 0.5 s, not ``gvac fly``'s 2 s: a controller killed
+Decisions: ``--lockstep-wait`` is the SITL's 0.5 s, not ``gvac fly``'s 1 s: a controller killed
 mid-flight stalls every vehicle's lockstep for that long, and a controller calls its telemetry
 stale after 1.5 s of wall time. ``--impair SPEC`` (real time) is put on every controller's
 link to its vehicle and on every relay → follower link (an impairment proxy each); the ground
@@ -30,13 +30,14 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 from impair import ImpairmentProxy
 
 from gvac.common import config
 from gvac.common.config import ConfigError
-from gvac.common.formation import load_formation
+from gvac.common.formation import check_floor, load_formation
 from gvac.common.scenario import start_altitude_m, trajectory_of
 from gvac.offboard.formation_link import RelayLinks, run_relay
 from gvac.offboard.formation_relay import Relay, envelope_of
@@ -46,6 +47,12 @@ from gvac.apps.formation_report import report
 
 FOLLOWER_EXTRA_S = 5.0         # a follower flies this much longer than the leader: it sees the leader go
 SITL_LOCKSTEP_WAIT_S = 0.5
+
+
+def lowest_altitude_m(path, step_s: float = 0.02) -> float:
+    """The lowest altitude [m above home] of a leader's reference path, sampled every ``step_s``."""
+    n = max(1, int(path.duration_s / step_s))
+    return min(-path.at(k * path.duration_s / n).p_ned_m[2] for k in range(n + 1))
 
 
 def follower_scenario(out: Path, leader, offset_z: float, k: int) -> Path:
@@ -68,11 +75,15 @@ class Links:
         self.proxies = []
         sitl_to, relay_to = list(self.offboard), dict(self.setpoints)
         if impairment is not None:
+            # each link its own draws (seed + its index): links that lose the same datagrams at
+            # the same moments would be one link, not 2N − 1
+            def seeded(i):
+                return replace(impairment, seed=impairment.seed + i)
             for k in range(n):
-                self.proxies.append(ImpairmentProxy(impairment, ("127.0.0.1", self.offboard[k])).start())
+                self.proxies.append(ImpairmentProxy(seeded(k), ("127.0.0.1", self.offboard[k])).start())
                 sitl_to[k] = self.proxies[-1].listen_port
             for k in relay_to:
-                self.proxies.append(ImpairmentProxy(impairment, ("127.0.0.1", self.setpoints[k])).start())
+                self.proxies.append(ImpairmentProxy(seeded(n + k), ("127.0.0.1", self.setpoints[k])).start())
                 relay_to[k] = self.proxies[-1].listen_port
         self.sitl_to = sitl_to
         self.relay = RelayLinks({k + 1: ("127.0.0.1", p) for k, p in relay_to.items()})
@@ -106,10 +117,20 @@ def commands(args, form, leader, out: Path, links: Links) -> tuple[list, list]:
     return sitl, offs
 
 
-def run_all(sitl_cmd, off_cmds, out: Path, relay, links, budget_s: float) -> list:
+def relay_thread(relay, links, stop) -> None:
+    """The relay's loop; an error in it is said and kept (``relay.error``: the run then fails),
+    not lost with its thread (the followers hold without it)."""
+    try:
+        run_relay(relay, links, stop)
+    except Exception as e:             # noqa: BLE001 — whatever it was, the run must not pass
+        relay.error = f"{type(e).__name__}: {e}"
+        print(f"gvac fly: error: the formation relay stopped: {relay.error}", file=sys.stderr, flush=True)
+
+
+def run_all(sitl_cmd, off_cmds, out: Path, relay, links, budget_s: float) -> tuple[list, int]:
     """The SITL, the relay and the controllers; each controller's exit status."""
     stop = threading.Event()
-    thread = threading.Thread(target=run_relay, args=(relay, links.relay, stop), daemon=True)
+    thread = threading.Thread(target=relay_thread, args=(relay, links.relay, stop), daemon=True)
     thread.start()
     logs, procs = [], []
     with open(out / "sitl.log", "w") as sitl_log:
@@ -153,6 +174,7 @@ def fly_formation(args) -> int:
     if args.port:
         raise ConfigError("--formation: --port is not taken: every link of a formation is a free port")
     leader = config.load("scenario", form.leader_scenario)
+    check_floor(form.followers, lowest_altitude_m(trajectory_of(leader)), form.source)
     args.scenario = form.leader_scenario
     config.load_setup(args)                       # the vehicle and controller checked before any process
     impairment = impairment_of(args)

@@ -61,7 +61,7 @@ def report(form, leader_scen, out: Path, rcs: list, sitl_rc, relay, proxies) -> 
     metrics = {"formation": form.source, "vehicles": form.vehicles, "mode": stats.get("mode"),
                "controllers_exit": {str(k + 1): rc for k, rc in enumerate(rcs)}, "sitl_exit": sitl_rc,
                **figs, "world": stats.get("world"), "setpoints_late_or_missing": late,
-               "relay": dict(relay.counts), "impairment": proxies or None,
+               "relay": {**relay.counts, "error": relay.error}, "impairment": proxies or None,
                "state_used": "each vehicle's logged state (the telemetry it flew on; no sensor noise in the "
                              "scenario: the SITL's true state to float32)"}
     write_json(out / "metrics.json", metrics)
@@ -71,6 +71,9 @@ def report(form, leader_scen, out: Path, rcs: list, sitl_rc, relay, proxies) -> 
         print(f"gvac fly: controller(s) failed: " + ", ".join(f"vehicle {k} exit {rc} (see {out}/vehicle-{k}/offboard.log)"
                                                               for k, rc in bad), file=sys.stderr)
         return bad[0][1] if bad[0][1] > 0 else 1
+    if relay.error is not None:
+        print(f"gvac fly: error: the formation relay died: {relay.error}", file=sys.stderr)
+        return 1
     if sitl_rc != 0 or not stats:
         print(f"gvac fly: error: the SITL exited with {sitl_rc} (see {out}/sitl.log)", file=sys.stderr)
         return 1

@@ -17,7 +17,13 @@ The separation is checked at load, over every pair (the leader at 0): two offset
 keep their distance |a − b| whatever the leader's yaw (a rotation of both, or of neither); a
 ``leader``/``world`` pair is closest, over the yaw ψ, when the two horizontal parts line up:
 min over ψ of |R(ψ)·a − b| = sqrt((|a_h| − |b_h|)² + (a_z − b_z)²). A pair below
-``min_separation_m`` is refused with the pair named (follower k is vehicle k, the leader 0).
+``min_separation_m`` is refused with the pair named (follower k is vehicle k, the leader 0), and
+so is a pair closer than it horizontally (min over ψ: |a_h − b_h| in one frame, ||a_h| − |b_h||
+across): decision, one vehicle above another is refused whatever their vertical distance (a
+vehicle that fails falls on the one below; its downwash reaches it). A follower whose place,
+under the leader's lowest point of its path, is lower than ``FLOOR_M`` (1 m) above the ground is
+refused (``check_floor``, run by ``gvac fly`` once the leader's path is loaded); the relay clamps
+every target at 0.5 m as a backstop (formation_relay.FLOOR_M).
 """
 from __future__ import annotations
 
@@ -84,18 +90,43 @@ def pair_min_distance(a: Follower, b: Follower) -> float:
     return math.hypot(ha - hb, a.offset_m[2] - b.offset_m[2])
 
 
+def pair_min_horizontal(a: Follower, b: Follower) -> float:
+    """The smallest horizontal distance [m] between two offsets over every yaw of the leader."""
+    if a.frame == b.frame:
+        return math.dist(a.offset_m[:2], b.offset_m[:2])
+    return abs(math.hypot(*a.offset_m[:2]) - math.hypot(*b.offset_m[:2]))
+
+
 LEADER = Follower((0.0, 0.0, 0.0), "leader")
+FLOOR_M = 1.0                   # no follower's place lower than this above its home, at load
 
 
 def check_separation(followers, min_sep: float, source: str) -> None:
     """ConfigError naming the first pair (vehicle indices, the leader 0) closer than ``min_sep``."""
     every = (LEADER, *followers)
     for i, j in itertools.combinations(range(len(every)), 2):
+        name = "the leader" if i == 0 else f"follower {i} ({every[i].frame} frame)"
+        pair = f"{source}: followers: {name} and follower {j} ({every[j].frame} frame)"
         d = pair_min_distance(every[i], every[j])
         if d < min_sep:
-            name = "the leader" if i == 0 else f"follower {i} ({every[i].frame} frame)"
-            raise ConfigError(f"{source}: followers: {name} and follower {j} ({every[j].frame} frame) come "
-                              f"{d:.3f} m apart (min over the leader's yaw), below min_separation_m {min_sep:g}")
+            raise ConfigError(f"{pair} come {d:.3f} m apart (min over the leader's yaw), below "
+                              f"min_separation_m {min_sep:g}")
+        h = pair_min_horizontal(every[i], every[j])
+        if h < min_sep:
+            raise ConfigError(f"{pair} come {h:.3f} m apart horizontally (min over the leader's yaw), "
+                              f"below min_separation_m {min_sep:g}: one above the other is refused (a "
+                              "vehicle that fails falls on the one below it, and its downwash reaches it)")
+
+
+def check_floor(followers, leader_min_alt_m: float, source: str) -> None:
+    """ConfigError naming the first follower whose place, below the leader's lowest point of
+    its path (``leader_min_alt_m`` above its home), is lower than FLOOR_M above the ground."""
+    for k, f in enumerate(followers, start=1):
+        alt = leader_min_alt_m - f.offset_m[2]
+        if alt < FLOOR_M:
+            raise ConfigError(f"{source}: followers[{k - 1}].offset_m[2]: {f.offset_m[2]:g} m down from a leader "
+                              f"whose path goes as low as {leader_min_alt_m:.2f} m puts follower {k} at "
+                              f"{alt:.2f} m, below the {FLOOR_M:g} m a follower's place must keep above the ground")
 
 
 def parse(data: dict, source: str) -> Formation:

@@ -26,11 +26,17 @@ What it reads, on the vehicles' ground-station links (one socket hears every sys
   setpoint for PX4's COM_OF_LOSS_T (1 s) before its failsafe, and followers that followed it
   were carried off and lost in the hold after it (measured: three of four runs) — and nothing
   is forwarded;
+- once forwarding has begun and stopped (the leader landed, in a failsafe, beyond its
+  envelope, out of OFFBOARD), it is not taken up again in that flight (``withdrawn``): every
+  follower holds; a second first join, started from a hold under way, was where followers were
+  lost. A repeat of the leader's last sample (a duplicated datagram) is counted and dropped;
 - each follower's HOME_POSITION (its local frame's origin: this SITL's EKF origin is its home,
   as a PX4 instance's GPS_GLOBAL_ORIGIN; 0.5 Hz on the ground link): nothing is sent to a
   follower before its home is known.
 
-What it sends each follower, for each leader message (``setpoint_for``):
+What it sends each follower, for each leader message (``setpoint_for``; a target lower than
+``FLOOR_M``, 0.5 m above the follower's home, is put there and its descent taken out: a backstop
+to the load's check, gvac.common.formation.check_floor):
 - position = ``frames.global_to_ned`` of the leader about the follower's home, + the offset
   (frame ``leader``: turned by the leader's yaw; ``world``: as given). The axes of two local
   frames 2 m apart differ by the meridians' convergence (1e-5 rad per km east): neglected;
@@ -56,6 +62,7 @@ LEADER_HZ = 50.0
 AIRBORNE_M = 0.5
 ACCEL_WINDOW_S = 0.2
 START_VZ_MPS = 0.5
+FLOOR_M = 0.5                  # no follower target below this height above its own home
 PX4_MAIN_OFFBOARD = 6
 RELAY_SYSID, RELAY_COMPID = 250, mavlink.MAV_COMP_ID_MISSIONPLANNER
 HDG_UNKNOWN = 65535
@@ -92,9 +99,12 @@ class LeaderTrack:
         self.hist: deque = deque()        # (t_s, vn, ve, vd, unwrapped yaw)
         self.last = None
 
-    def take(self, m) -> None:
+    def take(self, m) -> bool:
+        """Take one GLOBAL_POSITION_INT; False (nothing changed) for a repeat of the last one's time."""
         t = m.time_boot_ms / 1000.0
-        if self.hist and t <= self.hist[-1][0]:
+        if self.hist and t == self.hist[-1][0]:
+            return False                  # the same sample again (a duplicated datagram)
+        if self.hist and t < self.hist[-1][0]:
             self.hist.clear()             # time went back (a reboot): start again
         yaw = self.hist[-1][4] if self.hist else 0.0
         if m.hdg != HDG_UNKNOWN:
@@ -105,6 +115,7 @@ class LeaderTrack:
         while self.hist[-1][0] - self.hist[0][0] > self.window_s + 1e-9:
             self.hist.popleft()
         self.last = m
+        return True
 
     def global_position(self) -> tuple[float, float, float]:
         m = self.last
@@ -142,8 +153,10 @@ def setpoint_for(track: LeaderTrack, home, follower, target_system: int) -> Setp
     yaw, rate = track.yaw(), track.yaw_rate()
     o, ov, oa = offset_terms(follower.offset_m, follower.frame, yaw, rate)
     v, a = track.velocity(), track.accel()
-    return Setpoint(target_system, int(track.last.time_boot_ms), tuple(p[i] + o[i] for i in range(3)),
-                    tuple(v[i] + ov[i] for i in range(3)), tuple(a[i] + oa[i] for i in range(3)), yaw, rate)
+    pos, vel, acc = ([x[i] + y[i] for i in range(3)] for x, y in ((p, o), (v, ov), (a, oa)))
+    if pos[2] > -FLOOR_M:          # a backstop to the load's check: never a target near the ground
+        pos[2], vel[2], acc[2] = -FLOOR_M, min(vel[2], 0.0), min(acc[2], 0.0)
+    return Setpoint(target_system, int(track.last.time_boot_ms), tuple(pos), tuple(vel), tuple(acc), yaw, rate)
 
 
 class Relay:
@@ -161,9 +174,11 @@ class Relay:
         self.homes: dict[int, tuple] = {}
         self.armed_offboard = False
         self.forwarding = False
+        self.withdrawn = False         # forwarding began and ended: not again in this flight
+        self.error: str | None = None  # set by whoever runs the loop, if it died
         self.rate_acked = False
         self.counts = {"leader_positions": 0, "setpoints": 0, "withheld_not_flying": 0,
-                       "withheld_no_home": 0, "homes": 0, "other": 0}
+                       "withheld_no_home": 0, "homes": 0, "other": 0, "leader_repeats": 0}
 
     def take(self, msg) -> list[Setpoint]:
         kind, src = msg.get_type(), msg.get_srcSystem()
@@ -182,7 +197,9 @@ class Relay:
             self.rate_acked = msg.result == mavlink.MAV_RESULT_ACCEPTED
         elif kind == "GLOBAL_POSITION_INT":
             self.counts["leader_positions"] += 1
-            self.track.take(msg)
+            if not self.track.take(msg):
+                self.counts["leader_repeats"] += 1
+                return []
             return self._forward(msg)
         return []
 
@@ -200,7 +217,12 @@ class Relay:
         return all(x <= lim for x, lim in zip(now, self.envelope))
 
     def _forward(self, msg) -> list[Setpoint]:
-        flying = self.flying(msg)
+        flying = self.flying(msg) and not self.withdrawn
+        if self.forwarding and not flying:
+            # latched: a leader that stopped being a path (landed, a failsafe, beyond its
+            # envelope) is not followed again in this flight; each follower holds (a second
+            # first join from a hold under way was where followers were lost)
+            self.withdrawn = True
         if flying != self.forwarding:
             self.forwarding = flying
             self.say(f"[relay] leader (system {self.leader_sysid}) at t={msg.time_boot_ms / 1000.0:.2f} s: "

@@ -242,7 +242,8 @@ class SetpointPath:
             set_[0, free] = False                  # (a position nobody set is where the join put it)
             if np.allclose(x[set_], flown[set_], rtol=0.0, atol=SAME):
                 return
-            if not free.any() and streamed(x - flown):
+            full = has_p and has_v and has_a and has_yaw      # a stream's point sets them all
+            if full and streamed(x - flown):
                 self._stream(t_s, x, flown)
                 return
         self._join(t_s, now, x, free)
