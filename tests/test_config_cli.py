@@ -180,10 +180,14 @@ def test_a_broken_yaml_names_its_line_and_column(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("cmd", [["fly", "--out", "o"], ["sitl", "--max-time", "1"]])
-def test_a_lockstep_wait_not_above_zero_is_refused_before_any_process(cmd, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "gvac", *cmd, "--lockstep", "--lockstep-wait", "0"],
+@pytest.mark.parametrize("cmd, wait, why", [
+    (["fly", "--out", "o"], "0", "must be > 0 s and below the controller's lockstep patience 1.5 s (docs/law.md), got 0.0"),
+    (["fly", "--out", "o"], "2", "below the controller's lockstep patience 1.5 s (docs/law.md), got 2.0"),
+    (["sitl", "--max-time", "1"], "0", "must be > 0 s, got 0.0"),
+    (["sitl", "--max-time", "1"], "inf", "must be finite, got inf")])
+def test_a_lockstep_wait_out_of_range_is_refused_before_any_process(cmd, wait, why, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "gvac", *cmd, "--lockstep", "--lockstep-wait", wait],
                        capture_output=True, text=True, cwd=tmp_path, timeout=60)
     assert r.returncode == 2, r.stdout + r.stderr
-    assert "--lockstep-wait: must be > 0 s, got 0.0" in r.stderr
+    assert "command line: --lockstep-wait: " in r.stderr and why in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
