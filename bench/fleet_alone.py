@@ -70,9 +70,17 @@ def fly(tmp: Path, instances: list[int], n: int | None, scen: Path) -> tuple[flo
 
 
 def max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest difference over the rows both logs have (a flight cut short is compared as
+    far as it went; the rows compared are reported beside it)."""
+    n = min(len(a), len(b))
+    a, b = a[:n], b[:n]
     if a.shape != b.shape or not np.array_equal(np.isnan(a), np.isnan(b)):
         return float("inf")
     return float(np.nanmax(np.abs(a - b)))
+
+
+def read_log(path: Path):
+    return read_log_csv(path) if path.is_file() else None
 
 
 def main() -> int:
@@ -90,20 +98,22 @@ def main() -> int:
     load0 = os.getloadavg()
     instances = [BASE + k for k in range(n)]
     wall, codes = fly(tmp / "fleet", instances, n, scen)
-    logs = {i: read_log_csv(tmp / "fleet" / f"vehicle-{i}" / "log.csv") for i, c in zip(instances, codes) if c == 0}
+    logs = {i: lg for i in instances if (lg := read_log(tmp / "fleet" / f"vehicle-{i}" / "log.csv")) is not None}
     sim_s = max(v["sim_time_s"] for v in json.loads((tmp / "fleet" / "sitl.json").read_text())["vehicles"].values())
     # sim time of the whole session (survey, take-off, the flight, the landing) per wall second
     # from the controllers' start (their imports included) to the last one's exit
     out = {"vehicles": n, "flight_s": a.seconds, "fleet_sim_s": sim_s, "fleet_wall_s": round(wall, 1),
            "sim_s_per_wall_s": sim_s / wall,
-           "controllers_ok": sum(c == 0 for c in codes), "cpu": cpu_name(), "load_before": load0,
+           "controllers_ok": sum(c == 0 for c in codes), "exit_codes": sorted(set(codes)),
+           "log_rows": sorted({len(lg) for lg in logs.values()}), "cpu": cpu_name(), "load_before": load0,
            "max_diff_to_vehicle_0": max(max_diff(lg, logs[BASE]) for lg in logs.values()) if BASE in logs else None,
            "alone": {}}
     for k in alone:
         i = BASE + k
         _, (code,) = fly(tmp / f"alone-{i}", [i], None, scen)
-        solo = read_log_csv(tmp / f"alone-{i}" / f"vehicle-{i}" / "log.csv") if code == 0 else None
-        out["alone"][str(k)] = max_diff(logs[i], solo) if i in logs and solo is not None else None
+        solo = read_log(tmp / f"alone-{i}" / f"vehicle-{i}" / "log.csv")
+        out["alone"][str(k)] = {"exit": code, "max_diff": max_diff(logs[i], solo) if i in logs and solo is not None
+                                else None}
     print(json.dumps(out, indent=1))
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1))
