@@ -169,7 +169,8 @@ def _add_fly_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--lockstep-wait", type=float, default=FLY_LOCKSTEP_WAIT_S, metavar="S",
                    help=f"lockstep: the SITL waits this long (wall) for a setpoint before it falls back to "
                         f"real time (default {FLY_LOCKSTEP_WAIT_S:g} s: fly watches the controller itself, so "
-                        f"a stall of it on a busy machine keeps the run deterministic; gvac sitl: 0.5)")
+                        f"a stall of it on a busy machine keeps the run deterministic; gvac sitl: 0.5; with "
+                        f"--formation the fleet's 0.5 s, this is not taken)")
     p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
                    help="the SITL's personality (ardupilot: --output rates; the link is TCP SERIAL1)")
     p.add_argument("--port", type=int, default=None,
