@@ -6,7 +6,7 @@ import pytest
 from flight_common.vehicle import VehicleParams
 from mavlink_bridge.link import codec
 from sitl_plant.autopilot.clock import LatencyHistogram, SampleBook
-from sitl_plant.autopilot.commander import OFFBOARD
+from sitl_plant.autopilot.commander import LAND, OFFBOARD
 from sitl_plant.autopilot.server import SitlOptions, SitlServer
 from sitl_plant.autopilot.streams import SAMPLE_ID
 from sitl_plant.physics.plant import Plant
@@ -157,6 +157,34 @@ def test_an_answer_that_arrived_while_the_sitl_itself_stalled_keeps_lockstep():
     assert srv.held and srv.count.lockstep_missed == 0 and not srv.pacer.degraded
     assert srv.samples.late_or_missing == 0 and srv.texts == []
     assert srv.samples.cycles == len(srv.sent) - len(srv.pending) and len(srv.sent) >= 100
+
+
+class LandsAt200(ScriptedSitl):
+    """The partner asks for a land at the 200 ms sample and answers no sample after it, as
+    ``gvac offboard`` does once PX4 flies the landing."""
+
+    def send_streams(self) -> bool:
+        sampled = super().send_streams()
+        if sampled and self.samples.last_sample_ms >= 200 and self.commander.mode != LAND:
+            self.commander.mode, self.t_land = LAND, self.clock.now()
+        return sampled
+
+
+def test_while_px4_flies_the_landing_lockstep_does_not_wait_nor_warn():
+    """Armed in AUTO.LAND no setpoint is used: the plant runs on the clock at once (0.4 s of
+    physics on 0.4 s of clock, ±1 step), nothing is counted as a silent partner, nothing said;
+    disarmed or in OFFBOARD, PX4's lockstep waits."""
+    clock = FakeClock()
+    srv = LandsAt200(clock, answer=lambda stamp: 0.0001 if stamp < 200 else None, lockstep=True, wait_s=0.5)
+    fly(srv, 0.6)
+    assert srv.count.lockstep_missed == 0 and srv.texts == [] and not srv.pacer.degraded
+    assert clock.now() - srv.t_land == pytest.approx(0.4, abs=0.0015)
+    pers, c = srv.personality, srv.commander
+    assert not pers.lockstep_now(c)
+    c.mode = OFFBOARD
+    assert pers.lockstep_now(c)
+    c.armed, c.mode = False, LAND
+    assert pers.lockstep_now(c)
 
 
 def test_a_partner_never_seen_is_waited_for_without_falling_back():

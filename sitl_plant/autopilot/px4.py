@@ -28,6 +28,7 @@ from __future__ import annotations
 from mavlink_bridge.link import mavlink2 as mavlink
 from mavlink_bridge.messages import px4_custom_mode, px4_sw_version
 
+from sitl_plant.autopilot.commander import OFFBOARD
 from sitl_plant.autopilot.endpoint import UdpEndpoint
 from sitl_plant.autopilot.failure_detector import Px4Onboard
 from sitl_plant.autopilot.intake import Intake
@@ -105,6 +106,15 @@ class Px4Personality(Personality):
         return {_ORBIT: lambda mav: orbit_status_encode(mav, telemetry._t_us(), c),
                 _MCUR: lambda mav: mission_current_encode(mav, self.missions, c.mission_run, c.mode == MISSION),
                 _MREACHED: lambda mav: item_reached_encode(mav, c.mission_run, c.now())}
+
+    def lockstep_now(self, commander) -> bool:
+        """Lockstep waits for the offboard partner's setpoints except while PX4 flies the vehicle
+        itself (armed in a mode of its own: AUTO.LAND, Hold, RTL, a mission): there no setpoint
+        is used, and a controller that stops sending them once it has asked for a land is no
+        silent partner (it drew "Lockstep partner silent" at every landing, and a fleet of 50
+        stalled there); the pacing is real time. Disarmed it waits: a run starts at the
+        partner's first setpoint."""
+        return not (commander.armed and commander.mode != OFFBOARD)
 
     def intake(self, counters, options, limits, commander):
         """PX4's intake, with the position targets: BODY_NED rotated by the attitude of the

@@ -150,8 +150,9 @@ class SitlServer(CommandHandling):
         return int(round(self.plant.t * 1000.0))
 
     def lockstep_now(self) -> bool:
-        """Whether lockstep waits for setpoints now: the personality's answer (PX4: throughout;
-        ArduCopter: while GUIDED flies attitude targets or awaits the first one)."""
+        """Whether lockstep waits for setpoints now: the personality's answer (PX4: but while
+        armed in a mode of its own; ArduCopter: while GUIDED flies attitude targets or awaits
+        the first one)."""
         return self.personality.lockstep_now(self.commander)
 
     def counting(self) -> bool:
