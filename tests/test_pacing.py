@@ -125,7 +125,7 @@ def test_a_silent_partner_puts_lockstep_in_real_time_after_the_wait_and_back():
     fell, back = waits[0], waits[1]
     assert fell[0] == "Lockstep partner silent: running in real time"
     assert back[0] == "Lockstep partner back: lockstep resumed"
-    assert srv.count.lockstep_missed == 1 and len(waits) == 2
+    assert srv.count.lockstep_missed == 1 and len(waits) == 2 and srv.pacer.fallbacks_in_flight == 1
     t_wait_start = 100.0 + 0.0001 * 51          # 51 answered samples (0 … 200 ms) took 0.1 ms each
     assert 0.5 <= fell[1] - t_wait_start <= 0.5 + 0.05 + 1e-9           # wait_s, within one poll
     assert fell[2] == pytest.approx(0.204, abs=1e-9)                   # time stood still meanwhile
@@ -178,6 +178,7 @@ def test_while_px4_flies_the_landing_lockstep_does_not_wait_nor_warn():
     srv = LandsAt200(clock, answer=lambda stamp: 0.0001 if stamp < 200 else None, lockstep=True, wait_s=0.5)
     fly(srv, 0.6)
     assert srv.count.lockstep_missed == 0 and srv.texts == [] and not srv.pacer.degraded
+    assert srv.stats()["lockstep_fallbacks_in_flight"] == 0
     assert clock.now() - srv.t_land == pytest.approx(0.4, abs=0.0015)
     pers, c = srv.personality, srv.commander
     assert not pers.lockstep_now(c)
@@ -278,4 +279,4 @@ def test_a_partner_that_stops_after_the_disarm_draws_no_warning():
     texts = []
     srv.statustext = lambda sev, text: texts.append(text)
     fly(srv, 0.8)
-    assert srv.count.lockstep_missed == 1 and texts == []
+    assert srv.count.lockstep_missed == 1 and texts == [] and srv.pacer.fallbacks_in_flight == 0

@@ -106,6 +106,8 @@ def test_lockstep_rates_flight_through_px4_default_inner_loops(tmp_path):
     met = json.loads((tmp_path / "metrics.json").read_text())
     assert met["controller"] == "tuned-rates" and met["transport"]["output"] == "rates"
     assert met["transport"]["late_or_missing_setpoints"] == 0, met["transport"]     # lockstep throughout
+    # and through the landing, which PX4 flies itself: no wait there, no partner called silent
+    assert met["transport"]["lockstep_fallbacks"] == 0 and "Lockstep partner silent" not in r.stdout
     log = read_log_csv(tmp_path / "log.csv")
     # README's in-process figures (6.6e-4 m, 3.2e-4–5.8e-4 rad); without the rate-loop lead's
     # inverse they were 1.34e-2, 1.12e-2, 1.28e-2 rad: 20× beyond this bound

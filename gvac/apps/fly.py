@@ -193,7 +193,7 @@ def transport_of(stats: dict, args, scen, wall) -> dict:
         "latency_ms_p50": stats["latency_ms_p50"], "latency_ms_p99": stats["latency_ms_p99"],
         "real_time_factor": scen.duration_s / wall if wall else None,
         "rejected_messages": stats["rejected"],
-        "lockstep_fallbacks": stats["counters"]["lockstep_missed"],
+        "lockstep_fallbacks": stats["lockstep_fallbacks_in_flight"],     # while armed (docs/law.md)
         "setpoints": {k: stats["counters"][k] for k in ("setpoints_applied", "reordered", "duplicate",
                                                         "from_future")},
     }

@@ -133,6 +133,7 @@ class Pacer:
         self.waiting_ms: int | None = None
         self.wait_started = 0.0
         self.degraded = False
+        self.fallbacks_in_flight = 0     # the fall-backs while armed (not a partner that finished)
 
     def setpoint(self, stamp_ms: int, last_sample_ms: int | None) -> None:
         """A setpoint stamped ``stamp_ms`` arrived: the wait for that sample ends. After a
@@ -202,6 +203,7 @@ class Pacer:
             # a warning only for a vehicle that flies: after the land and disarm the partner
             # has simply finished, which nobody must act on (counted all the same)
             if getattr(getattr(srv, "commander", None), "armed", True):
+                self.fallbacks_in_flight += 1
                 srv.statustext(mavlink.MAV_SEVERITY_WARNING, "Lockstep partner silent: running in real time")
             srv.physics_step()
             return

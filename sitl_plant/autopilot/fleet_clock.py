@@ -98,6 +98,7 @@ class FleetLockstep:
             srv.count.lockstep_missed += 1
             p.degraded, p.waiting_ms = True, None
             if srv.commander.armed:
+                p.fallbacks_in_flight += 1
                 srv.statustext(mavlink.MAV_SEVERITY_WARNING, "Lockstep partner silent: running in real time")
 
     def step(self, live: list) -> None:

@@ -375,6 +375,7 @@ class SitlServer(CommandHandling):
         c = self.commander
         return {"mode": "lockstep" if self.opt.lockstep else "realtime", "sim_time_s": self.t,
                 **self.samples.stats(), "counters": self.count.as_dict(), "rejected": self.count.rejected,
+                "lockstep_fallbacks_in_flight": self.pacer.fallbacks_in_flight,
                 "armed": c.armed, "flight_mode": c.mode_name(), "failsafe": c.failsafe}
 
     def close(self) -> None:
