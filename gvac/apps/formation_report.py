@@ -29,7 +29,7 @@ def vehicle_run(out: Path, k: int, behind_s: float) -> dict | None:
         return None
     home0 = SitlOptions().home
     return {"log": read_log_csv(d / "log.csv"), "t0": float(m.group(1)) + behind_s, "home": spawn_home(home0, k),
-            "world_home": home0, "holds": text.count("holding the position"), "text": text}
+            "world_home": home0, "holds": text.count("holding the position")}
 
 
 def formation_figures(form, leader_scen, out: Path, stats: dict) -> dict:
